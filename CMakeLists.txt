@@ -1,0 +1,73 @@
+cmake_minimum_required(VERSION 3.18)
+project(nscd VERSION 0.1 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -march=native")
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(PETSC REQUIRED IMPORTED_TARGET PETSc>=3.18)
+pkg_check_modules(HDF5MPI REQUIRED IMPORTED_TARGET hdf5-openmpi)
+find_package(MPI REQUIRED COMPONENTS C CXX)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(GTest REQUIRED)
+find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
+find_library(METIS_LIBRARY metis REQUIRED)
+
+# The library: every source under src/ (one folder per part, see docs/architecture.md).
+file(GLOB_RECURSE NSCD_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
+add_library(nscd ${NSCD_SOURCES})
+target_include_directories(nscd PUBLIC ${PROJECT_SOURCE_DIR}/include ${METIS_INCLUDE_DIR})
+target_link_libraries(nscd PUBLIC PkgConfig::PETSC PkgConfig::HDF5MPI MPI::MPI_CXX Eigen3::Eigen ${METIS_LIBRARY})
+target_compile_options(nscd PRIVATE -Wall -Wextra -Wno-unused-parameter)
+execute_process(COMMAND git rev-parse --short HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                OUTPUT_VARIABLE NSCD_GIT_REV OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT NSCD_GIT_REV)
+  set(NSCD_GIT_REV unknown)
+endif()
+target_compile_definitions(nscd PUBLIC NSCD_GIT_REV="${NSCD_GIT_REV}")
+
+# Apps: apps/<name>.cpp -> executable <name>.
+file(GLOB NSCD_APPS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/*.cpp)
+foreach(app ${NSCD_APPS})
+  get_filename_component(name ${app} NAME_WE)
+  add_executable(${name} ${app})
+  target_link_libraries(${name} PRIVATE nscd)
+endforeach()
+
+# Tests: tests/test_<name>.cpp -> one GoogleTest executable each, run on 1 rank;
+# a file named test_<name>_mpi.cpp is also run on 2, 3 and 4 ranks (oversubscribed).
+enable_testing()
+add_library(nscd_gtest_main STATIC ${PROJECT_SOURCE_DIR}/tests/support/gtest_mpi_main.cpp)
+target_link_libraries(nscd_gtest_main PUBLIC nscd GTest::gtest)
+target_include_directories(nscd_gtest_main PUBLIC ${PROJECT_SOURCE_DIR}/tests/support)
+file(GLOB NSCD_TESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/test_*.cpp)
+set(NSCD_TEST_ENV "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1;NSCD_SOURCE_DIR=${PROJECT_SOURCE_DIR};NSCD_BINARY_DIR=${PROJECT_BINARY_DIR}")
+foreach(t ${NSCD_TESTS})
+  get_filename_component(name ${t} NAME_WE)
+  add_executable(${name} ${t})
+  target_link_libraries(${name} PRIVATE nscd_gtest_main)
+  set(ranks 1)
+  if(name MATCHES "_mpi$")
+    set(ranks 1 2 3 4)
+  endif()
+  foreach(np ${ranks})
+    add_test(NAME ${name}_np${np}
+             COMMAND ${MPIEXEC_EXECUTABLE} -n ${np} --oversubscribe $<TARGET_FILE:${name}>)
+    set_tests_properties(${name}_np${np} PROPERTIES ENVIRONMENT "${NSCD_TEST_ENV}" TIMEOUT 900
+                         PROCESSORS ${np})
+  endforeach()
+endforeach()
+
+# App-level tests (options, bad input, scenes) are shell scripts in tests/cli/.
+file(GLOB NSCD_CLI_TESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/cli/*.sh)
+foreach(t ${NSCD_CLI_TESTS})
+  get_filename_component(name ${t} NAME_WE)
+  add_test(NAME cli_${name} COMMAND bash ${t} ${PROJECT_BINARY_DIR})
+  set_tests_properties(cli_${name} PROPERTIES ENVIRONMENT "${NSCD_TEST_ENV}" TIMEOUT 900)
+endforeach()
