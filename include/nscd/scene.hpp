@@ -26,6 +26,7 @@ struct Particles {
   std::vector<double> vx, vy, w;     // velocity, angular velocity
   std::vector<double> r, m, I;       // radius, mass, moment of inertia
   std::vector<double> inv_m, inv_I;  // 0 for an immobile body
+  std::vector<double> fx, fy;        // external force on the particle (e.g. Fig. 9.9c)
 
   PetscInt size() const { return (PetscInt)x.size(); }
   void clear();
@@ -106,6 +107,7 @@ struct Scene {
   PetscInt step = 0;
   PetscInt n_global = 0;   // total particle count over all ranks
   double pressure = 0.25;  // the confining pressure of the scene (for measurements)
+  bool has_particle_forces = false;  // any nonzero Particles::fx, fy
 
   bool has_walls() const { return !walls.empty(); }
   bool has_friction() const;

@@ -1,0 +1,53 @@
+// Contact detection by the cell method (thesis 9.4.2): O(N), cell size at least the
+// interaction range 2 r_max + range (9.3), periodic images in x, and the walls.
+// A pair (or a particle and a wall) is a contact when its gap is below `range`
+// (2 v_max dt plus a small margin: the pair may close within the step). Contacts come
+// out in cell order (spatial locality for the sweep) with their persistent keys; the
+// previous step's impulses are carried over by key (warm start).
+#pragma once
+#include "nscd/contacts.hpp"
+#include "nscd/scene.hpp"
+
+#include <cstdint>
+#include <vector>
+
+namespace nscd {
+
+struct DetectOptions {
+  double margin = 1e-3;      // added to 2 v_max dt
+  double min_cell = 0;       // lower bound of the cell size (parallel: boundary width l)
+  bool warm_start = true;
+};
+
+struct DetectStats {
+  double range = 0;       // gap threshold used
+  double cell = 0;        // cell size
+  PetscInt ncx = 0, ncy = 0;
+  PetscInt pairs_tested = 0;
+};
+
+// Impulses of the last step, sorted by key, for the warm start.
+struct ImpulseMemory {
+  std::vector<std::uint64_t> key;
+  std::vector<double> rn, rt, tr;
+  void store(const Contacts &c, bool owned_only = false);
+  // Fills rn, rt (and tr) of every row whose key is known; others start at 0.
+  void recall(Contacts &c) const;
+};
+
+// Largest speed |v| + |w| r of the given particles, and of the walls.
+double max_speed(const Scene &s);
+
+// Detects all contacts among the particles of s (native and ghost).
+// On return every contact is marked owned (n_owned = size); the decomposition may
+// reorder and mark ownership afterwards.
+PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
+                               DetectStats *st);
+
+// Brute-force O(N^2) reference (tests).
+void detect_brute_force(const Scene &s, Contacts &c, double range);
+
+// Reorders the native particles by cell (spatial locality). Ghosts stay behind them.
+void sort_particles_by_cell(Scene &s, double cell);
+
+} // namespace nscd

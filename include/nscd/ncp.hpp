@@ -1,0 +1,121 @@
+// The NCP of one time step in its particle (matrix-free) realisation, and its solvers.
+//
+// Assembly (Box2D's "prepare"): the scene's bodies are copied into a compact solver
+// array (BodyRow, one cache line each) holding the free velocity v0 = v + dt F/m
+// (thesis 4.1, walls: anisotropic mass of 5.1), the contact rows get their Delassus
+// diagonal W = H M^-1 H^T (diagonal for disks on disks and on axis-aligned walls) and
+// the gap term g/dt; the previous step's impulses warm-start the velocities.
+//
+// Solvers (registry -cd_solver_type): all share the single-contact solve of local2d.hpp,
+// the convergence tests (natural-map error, thesis criteria I and II) and divergence
+// detection. The hybrid of 9.4.1 ("nlgs") is Gauss-Seidel over this rank's contacts and
+// block-Jacobi across ranks: after each sweep an Exchanger refreshes foreign contacts
+// and ghost bodies, and the convergence test is one global reduction.
+#pragma once
+#include "nscd/contacts.hpp"
+#include "nscd/scene.hpp"
+
+#include <petscsys.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace nscd {
+
+// One body as the sweep sees it (64 bytes).
+struct alignas(64) BodyRow {
+  double vx, vy, w;  // current velocity
+  double r;          // branch length to the contact point (disk radius)
+  double inv_m;      // 1/m (0: immobile)
+  double inv_Ir;     // r / I: angular velocity change per unit tangential impulse
+  double inv_I;      // 1/I (rolling friction)
+  double pad;
+};
+static_assert(sizeof(BodyRow) == 64, "BodyRow must fill one cache line");
+
+struct WallRow {
+  double vn, vt;   // velocity along the wall's axis (free) and along the wall (prescribed)
+  double inv_m;    // 1/M along the axis (0: fixed)
+  int axis;        // 1: horizontal wall, 0: vertical wall
+};
+
+enum class Convergence : int { Natural = 0, Local = 1, Global = 2 };
+enum class SweepOrder : int { Random = 0, Fixed = 1, Blocked = 2 };
+enum class SolveStatus : int { Converged = 0, MaxSweeps = 1, Diverged = 2 };
+const char *to_string(SolveStatus s);
+
+struct SolverOptions {
+  std::string type = "nlgs";
+  SweepOrder order = SweepOrder::Random;
+  Convergence convergence = Convergence::Global;
+  double omega = 1.0;          // relaxation
+  double tol = 1e-6;           // natural-map error tolerance (convergence natural)
+  double alpha = 1e-6;         // thesis criteria I and II
+  PetscInt max_sweeps = 200;
+  PetscInt min_sweeps = 1;
+  PetscInt check_interval = 5; // sweeps between natural-map error evaluations
+  PetscInt block_size = 64;    // contacts per block (order blocked)
+  double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
+  std::uint64_t seed = 1;
+  double divergence_factor = 1e6;  // error above factor * its minimum -> diverged
+  PetscBool monitor = PETSC_FALSE;
+};
+
+struct SolveStats {
+  PetscInt sweeps = 0;
+  SolveStatus status = SolveStatus::MaxSweeps;
+  double error = 0;           // ||F|| / ||q|| (natural map)
+  double error_siconos = 0;   // ||F|| / max(||q||, ||R||, ||u||)
+  double crit_local = 0;      // last value of criterion I (fraction of failing contacts)
+  double crit_global = 0;     // last value of criterion II
+  double time_sweeps = 0;     // seconds spent in sweeps (the ns/update figure)
+  double time_exchange = 0;   // seconds in ghost updates and reductions
+  double contact_updates = 0; // sum over sweeps of owned contacts updated (all ranks)
+};
+
+class NcpProblem;
+
+// The MPI exchange of the hybrid sweep (thesis 9.4.1). One rank: none.
+class Exchanger {
+public:
+  virtual ~Exchanger() = default;
+  // After a sweep: refresh foreign contacts' impulses, apply their velocity
+  // contributions, refresh ghost bodies and walls.
+  virtual PetscErrorCode exchange(NcpProblem &prob) = 0;
+};
+
+class NcpProblem {
+public:
+  MPI_Comm comm = PETSC_COMM_WORLD;
+  std::vector<BodyRow> body;       // [0, n_native) owned, then ghosts
+  PetscInt n_native = 0;
+  std::vector<WallRow> wall;
+  Contacts *c = nullptr;
+  double mu_p = 0, mu_r = 0;
+  bool friction = false, rolling = false;
+  double q_norm2 = 0;             // global ||q||^2 (q = contact velocity at R = 0)
+  Exchanger *exchanger = nullptr;
+  // Wall velocity change accumulated this sweep (walls are shared by all ranks).
+  std::vector<double> wall_dv;
+
+  // Builds the problem from the scene and the detected contacts (warm start included).
+  PetscErrorCode assemble(const Scene &s, Contacts &c, MPI_Comm comm);
+  // Writes the solved velocities back to the scene (native particles and walls).
+  void store_velocities(Scene &s) const;
+  // Global natural-map error: returns ||F||^2, ||R||^2, ||u||^2 over owned contacts.
+  PetscErrorCode residual(double *F2, double *R2, double *u2) const;
+  // Recomputes body velocities from v0 and the impulses (used by Jacobi-type solvers).
+  PetscInt n_owned() const { return c->n_owned(); }
+};
+
+// Solver registry (STYLE.md: a registered name with one constructor).
+typedef PetscErrorCode (*NcpSolveFn)(NcpProblem &, const SolverOptions &, SolveStats *);
+PetscErrorCode NcpRegisterAll();
+PetscErrorCode NcpRegister(const char *name, NcpSolveFn fn);
+PetscErrorCode NcpSolve(NcpProblem &prob, const SolverOptions &opt, SolveStats *st);
+PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *opt);
+PetscErrorCode SolverOptionsView(const SolverOptions &opt);
+extern PetscFunctionList NcpList;
+
+} // namespace nscd

@@ -1,0 +1,59 @@
+// Scene registry (-cd_scene): the thesis's test systems, built in its units
+// (5.3: d = 1 for the largest disk, rho = 1, P = 0.25, diameters uniform in [0.8 d, d]).
+//   chain    n equal disks between two plates, force F on the top plate (Fig. 9.9a)
+//   lattice  square lattice of equal disks, forces F push the outer disks inwards (Fig. 9.9c)
+//   packing  dense static polydisperse packing under confining pressure P (9.5.1)
+//   shear    planar shear cell: walls at -V and +V under pressure P, periodic x (5.1-5.2)
+//   gas      dilute gas compressed by the top wall to a dense packing (Fig. 9.1)
+//   piston   packing without top wall, under gravity, pushed up by the bottom wall (9.5.1)
+#pragma once
+#include "nscd/scene.hpp"
+#include "nscd/sim.hpp"
+
+#include <petscsys.h>
+
+#include <cstdint>
+#include <string>
+
+namespace nscd {
+
+struct SceneParams {
+  std::string name = "packing";
+  PetscInt n = 511;
+  double dt = 0.01;
+  double mu = 0.5;          // mu_P
+  double mu_wall = 0.5;     // mu_W
+  double mu_roll = 0.0;     // mu_r
+  double pressure = 0.25;   // P
+  double velocity = 0.5;    // V (shear)
+  double force = 1.0;       // F (chain, lattice)
+  double aspect = 1.0;      // Lx / Ly of packings
+  double dmin = 0.8;        // smallest diameter / largest
+  double wall_mass = 0;     // 0: one layer of particles
+  double gravity = 1.0;     // piston
+  std::uint64_t seed = 1;
+  PetscInt prep_steps = 5000;  // cap on the compression of packings
+  double prep_tol = 1e-6;      // kinetic energy per particle ending the compression
+  PetscInt prep_sweeps = 200;  // sweep cap during preparation
+  PetscBool prep_monitor = PETSC_FALSE;
+};
+
+typedef PetscErrorCode (*SceneBuilder)(const SceneParams &, Scene *);
+extern PetscFunctionList SceneList;
+PetscErrorCode SceneRegisterAll();
+PetscErrorCode SceneRegister(const char *name, SceneBuilder fn);
+PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp);
+PetscErrorCode SceneParamsView(const SceneParams &sp);
+// Builds the scene on rank 0's data (every rank builds the same scene; the decomposition
+// then keeps each rank's share) and validates it.
+PetscErrorCode SceneBuild(const SceneParams &sp, Scene *s);
+// Rejects impossible scenes: non-positive sizes, negative mu, walls that overlap or
+// cross each other, particles outside their walls.
+PetscErrorCode SceneValidate(const Scene &s);
+
+// The compression used by packing, shear and piston: random loose placement between a
+// fixed bottom wall and a top wall under pressure P, periodic x, frictionless, stepped
+// until at rest (kinetic energy per particle below prep_tol).
+PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt *steps_used);
+
+} // namespace nscd

@@ -1,0 +1,65 @@
+// One time step of contact dynamics as named, timed stages (DESIGN.md section 2; thesis
+// Fig. 4.4 and, in parallel, Fig. 9.4):
+//   detect -> assemble -> solve -> integrate (-> measure / output, in the app)
+// Each stage is a PetscLogEvent, so -log_view shows the thesis's Fig. 9.1 breakdown.
+#pragma once
+#include "nscd/contacts.hpp"
+#include "nscd/detect.hpp"
+#include "nscd/ncp.hpp"
+#include "nscd/scene.hpp"
+
+#include <petscsys.h>
+
+namespace nscd {
+
+struct StageEvents {
+  PetscLogEvent detect, assemble, solve, integrate, output, measure, decompose;
+};
+PetscErrorCode RegisterEvents(StageEvents **ev);
+
+// What one step did (the per-step CSV row).
+struct StepRecord {
+  PetscInt step = 0;
+  double time = 0;
+  PetscInt contacts = 0;       // global
+  PetscInt active = 0;         // contacts with rn > 0 (global)
+  SolveStats solve;
+  double max_penetration = 0;  // largest overlap after the step (global)
+  double max_coulomb = 0;      // largest |Rt| - mu Rn (global, should be <= 0)
+  double t_detect = 0, t_assemble = 0, t_solve = 0, t_integrate = 0;
+};
+
+class Simulation {
+public:
+  MPI_Comm comm = PETSC_COMM_WORLD;
+  Scene scene;
+  Contacts contacts;
+  ImpulseMemory memory;
+  NcpProblem problem;
+  SolverOptions solver;
+  DetectOptions detect_opts;
+  StepRecord last;
+  PetscInt sort_interval = 20;   // steps between spatial re-sorts of the particles
+  // Totals over the run.
+  double time_detect = 0, time_assemble = 0, time_solve = 0, time_integrate = 0;
+  double time_sweeps = 0, contact_updates = 0;
+  PetscInt sweeps_total = 0, steps_done = 0;
+  PetscInt n_diverged = 0;
+
+  PetscErrorCode setup();
+  PetscErrorCode step();
+  PetscErrorCode run(PetscInt nsteps);
+  // Detection + assembly + solve without moving anything (forces of the current
+  // configuration, e.g. "from scratch" after clear_impulses()).
+  PetscErrorCode solve_only();
+  void clear_impulses() { memory = ImpulseMemory(); }
+  double kinetic_energy() const;  // global
+
+private:
+  StageEvents *ev_ = nullptr;
+  PetscErrorCode detect_and_assemble();
+  PetscErrorCode integrate();
+  PetscErrorCode diagnostics();
+};
+
+} // namespace nscd

@@ -1,0 +1,245 @@
+// Cell-method contact detection (detect.hpp).
+#include "nscd/detect.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace nscd {
+
+double max_speed(const Scene &s)
+{
+  double v = 0;
+  const Particles &p = s.p;
+  for (PetscInt k = 0; k < p.size(); ++k) {
+    const double sp = std::hypot(p.vx[k] + s.dt * s.gx, p.vy[k] + s.dt * s.gy) + std::abs(p.w[k]) * p.r[k];
+    v = std::max(v, sp);
+  }
+  for (const Wall &wl : s.walls) {
+    double vn = wl.v_normal + (wl.free() ? s.dt * wl.force / wl.mass : 0.0);
+    v = std::max(v, std::hypot(vn, wl.v_tangent));
+  }
+  return v;
+}
+
+namespace {
+
+// Appends a pair contact if the gap is below range. i gets the smaller global id so the
+// key and the normal's orientation do not depend on the rank or the storage order.
+inline void try_pair(const Scene &s, PetscInt a, PetscInt b, double range, ContactList &L)
+{
+  const Particles &p = s.p;
+  if (p.gid[a] > p.gid[b]) std::swap(a, b);
+  const double dx = s.box.dx(p.x[b], p.x[a]), dy = p.y[b] - p.y[a];
+  const double rs = p.r[a] + p.r[b];
+  const double lim = rs + range;
+  const double d2 = dx * dx + dy * dy;
+  if (d2 >= lim * lim) return;
+  const double d = std::sqrt(d2);
+  if (d == 0) return;  // coincident centers: no normal; never produced by a valid scene
+  ContactRow row{};
+  row.i = (std::int32_t)a;
+  row.j = (std::int32_t)b;
+  row.nx = dx / d;
+  row.ny = dy / d;
+  L.row.push_back(row);
+  L.gap.push_back(d - rs);
+  L.key.push_back(contact_key(p.gid[a], p.gid[b]));
+}
+
+void detect_walls(const Scene &s, double range, ContactList &L)
+{
+  const Particles &p = s.p;
+  for (PetscInt k = 0; k < p.size(); ++k) {
+    for (size_t wi = 0; wi < s.walls.size(); ++wi) {
+      const Wall &wl = s.walls[wi];
+      const double c = wl.axis == 1 ? p.y[k] : p.x[k];
+      const double along = wl.axis == 1 ? p.x[k] : p.y[k];
+      if (along < wl.lo || along > wl.hi) continue;
+      const double gap = wl.side * (c - wl.pos) - p.r[k];
+      if (gap >= range) continue;
+      ContactRow row{};
+      row.i = (std::int32_t)k;
+      row.j = (std::int32_t)wi;
+      // Normal from the particle into the wall.
+      row.nx = wl.axis == 0 ? -wl.side : 0.0;
+      row.ny = wl.axis == 1 ? -wl.side : 0.0;
+      L.row.push_back(row);
+      L.gap.push_back(gap);
+      L.key.push_back(wall_contact_key(p.gid[k], (int)wi));
+    }
+  }
+}
+
+struct Grid {
+  double x0, y0, ax, ay;
+  PetscInt ncx, ncy;
+  bool periodic;
+  PetscInt cx(double x) const { return std::clamp((PetscInt)std::floor((x - x0) / ax), (PetscInt)0, ncx - 1); }
+  PetscInt cy(double y) const { return std::clamp((PetscInt)std::floor((y - y0) / ay), (PetscInt)0, ncy - 1); }
+};
+
+Grid make_grid(const Scene &s, double cell)
+{
+  const Particles &p = s.p;
+  Grid g;
+  double ylo = s.box.ylo, yhi = s.box.yhi, xlo = s.box.xlo, xhi = s.box.xhi;
+  for (PetscInt k = 0; k < p.size(); ++k) {
+    ylo = std::min(ylo, p.y[k]); yhi = std::max(yhi, p.y[k]);
+    if (!s.box.periodic_x) { xlo = std::min(xlo, p.x[k]); xhi = std::max(xhi, p.x[k]); }
+  }
+  g.periodic = s.box.periodic_x;
+  g.x0 = xlo; g.y0 = ylo;
+  const double Lx = std::max(xhi - xlo, cell), Ly = std::max(yhi - ylo, cell);
+  g.ncx = std::max((PetscInt)1, (PetscInt)std::floor(Lx / cell));
+  g.ncy = std::max((PetscInt)1, (PetscInt)std::floor(Ly / cell));
+  // With periodic x the stencil must not see the same column twice.
+  if (g.periodic && g.ncx < 3) g.ncx = 1;
+  g.ax = Lx / g.ncx;
+  g.ay = Ly / g.ncy;
+  if (!g.periodic) g.ax *= 1.0 + 1e-12;
+  g.ay *= 1.0 + 1e-12;
+  return g;
+}
+
+} // namespace
+
+PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
+                               DetectStats *st)
+{
+  PetscFunctionBeginUser;
+  const Particles &p = s.p;
+  const PetscInt n = p.size();
+  c.clear();
+  const double rmax = p.max_radius();
+  const double cell = std::max(2 * rmax + range, o.min_cell);
+  PetscCheck(!s.box.periodic_x || s.box.Lx() >= 2 * cell || n <= 1, PETSC_COMM_SELF, PETSC_ERR_ARG_OUTOFRANGE,
+             "Periodic box length %g is shorter than two interaction ranges (%g)", s.box.Lx(), 2 * cell);
+  PetscInt tested = 0;
+  if (n > 0) {
+    Grid g = make_grid(s, cell);
+    const PetscInt ncell = g.ncx * g.ncy;
+    std::vector<PetscInt> start(ncell + 1, 0), idx(n), cellof(n);
+    for (PetscInt k = 0; k < n; ++k) {
+      cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
+      start[cellof[k] + 1]++;
+    }
+    for (PetscInt k = 0; k < ncell; ++k) start[k + 1] += start[k];
+    {
+      std::vector<PetscInt> fill(start.begin(), start.end() - 1);
+      for (PetscInt k = 0; k < n; ++k) idx[fill[cellof[k]]++] = k;
+    }
+    c.pp.row.reserve(3 * n);
+    c.pp.key.reserve(3 * n);
+    c.pp.gap.reserve(3 * n);
+    // Half stencil: self, east, north-west, north, north-east.
+    const int sx[4] = {1, -1, 0, 1}, sy[4] = {0, 1, 1, 1};
+    for (PetscInt cy = 0; cy < g.ncy; ++cy) {
+      for (PetscInt cx = 0; cx < g.ncx; ++cx) {
+        const PetscInt cc = cy * g.ncx + cx;
+        for (PetscInt a = start[cc]; a < start[cc + 1]; ++a)
+          for (PetscInt b = a + 1; b < start[cc + 1]; ++b) {
+            try_pair(s, idx[a], idx[b], range, c.pp);
+            ++tested;
+          }
+        if (g.ncx == 1 && g.periodic) {
+          // Single periodic column: only the row above.
+          if (cy + 1 < g.ncy) {
+            const PetscInt nc = (cy + 1) * g.ncx;
+            for (PetscInt a = start[cc]; a < start[cc + 1]; ++a)
+              for (PetscInt b = start[nc]; b < start[nc + 1]; ++b) { try_pair(s, idx[a], idx[b], range, c.pp); ++tested; }
+          }
+          continue;
+        }
+        for (int k = 0; k < 4; ++k) {
+          PetscInt nx = cx + sx[k];
+          const PetscInt ny = cy + sy[k];
+          if (ny >= g.ncy) continue;
+          if (nx < 0 || nx >= g.ncx) {
+            if (!g.periodic) continue;
+            nx = (nx + g.ncx) % g.ncx;
+          }
+          const PetscInt nc = ny * g.ncx + nx;
+          for (PetscInt a = start[cc]; a < start[cc + 1]; ++a)
+            for (PetscInt b = start[nc]; b < start[nc + 1]; ++b) {
+              try_pair(s, idx[a], idx[b], range, c.pp);
+              ++tested;
+            }
+        }
+      }
+    }
+    if (st) { st->cell = cell; st->ncx = g.ncx; st->ncy = g.ncy; }
+  }
+  detect_walls(s, range, c.pw);
+  c.pp.n_owned = c.pp.size();
+  c.pw.n_owned = c.pw.size();
+  if (st) { st->range = range; st->pairs_tested = tested; }
+  PetscFunctionReturn(0);
+}
+
+void detect_brute_force(const Scene &s, Contacts &c, double range)
+{
+  c.clear();
+  const PetscInt n = s.p.size();
+  for (PetscInt a = 0; a < n; ++a)
+    for (PetscInt b = a + 1; b < n; ++b) try_pair(s, a, b, range, c.pp);
+  detect_walls(s, range, c.pw);
+  c.pp.n_owned = c.pp.size();
+  c.pw.n_owned = c.pw.size();
+}
+
+void sort_particles_by_cell(Scene &s, double cell)
+{
+  Particles &p = s.p;
+  const PetscInt n = p.n_native;
+  if (n < 2) return;
+  Grid g = make_grid(s, cell);
+  std::vector<PetscInt> cellof(n), perm(n);
+  for (PetscInt k = 0; k < n; ++k) cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
+  for (PetscInt k = 0; k < n; ++k) perm[k] = k;
+  std::stable_sort(perm.begin(), perm.end(), [&](PetscInt a, PetscInt b) { return cellof[a] < cellof[b]; });
+  Particles tmp = p;
+  for (PetscInt k = 0; k < n; ++k) p.copy(k, tmp, perm[k]);
+}
+
+void ImpulseMemory::store(const Contacts &c, bool owned_only)
+{
+  key.clear(); rn.clear(); rt.clear(); tr.clear();
+  std::vector<std::pair<std::uint64_t, PetscInt>> tmp;
+  for (const ContactList *L : {&c.pp, &c.pw}) {
+    const PetscInt n = owned_only ? L->n_owned : L->size();
+    for (PetscInt k = 0; k < n; ++k) tmp.push_back({L->key[k], (L == &c.pp ? k : -(k + 1))});
+  }
+  std::sort(tmp.begin(), tmp.end());
+  for (auto &e : tmp) {
+    const bool pp = e.second >= 0;
+    const ContactList &L = pp ? c.pp : c.pw;
+    const PetscInt k = pp ? e.second : -e.second - 1;
+    if (L.row[k].rn == 0 && L.row[k].rt == 0) continue;
+    key.push_back(e.first);
+    rn.push_back(L.row[k].rn);
+    rt.push_back(L.row[k].rt);
+    tr.push_back(pp && !L.tr.empty() ? L.tr[k] : 0.0);
+  }
+}
+
+void ImpulseMemory::recall(Contacts &c) const
+{
+  for (ContactList *L : {&c.pp, &c.pw}) {
+    const bool pp = L == &c.pp;
+    if (pp && !tr.empty()) L->tr.assign(L->size(), 0.0);
+    for (PetscInt k = 0; k < L->size(); ++k) {
+      auto it = std::lower_bound(key.begin(), key.end(), L->key[k]);
+      if (it != key.end() && *it == L->key[k]) {
+        const size_t m = it - key.begin();
+        L->row[k].rn = rn[m];
+        L->row[k].rt = rt[m];
+        if (pp && !L->tr.empty()) L->tr[k] = tr[m];
+      } else {
+        L->row[k].rn = 0;
+        L->row[k].rt = 0;
+      }
+    }
+  }
+}
+
+} // namespace nscd

@@ -1,0 +1,318 @@
+// Scene builders and the scene registry (scenes.hpp).
+#include "nscd/scenes.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+namespace nscd {
+
+PetscFunctionList SceneList = nullptr;
+
+namespace {
+
+constexpr double kMeanDiskArea = 0.6388;  // pi E[r^2], r uniform in [0.4, 0.5]
+
+Wall make_wall(const char *name, int axis, int side, double pos, double mu)
+{
+  Wall w;
+  w.name = name; w.axis = axis; w.side = side; w.pos = pos; w.mu = mu;
+  return w;
+}
+
+PetscErrorCode BuildChain(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  const double r = 0.5;
+  s->box = Box{-1.0, 1.0, 0.0, (double)sp.n, false};
+  for (PetscInt k = 0; k < sp.n; ++k) s->p.add_disk(k, 0.0, r + 2 * r * k, r, s->mat.rho);
+  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, sp.mu_wall));
+  Wall top = make_wall("top", 1, -1, 2 * r * sp.n, sp.mu_wall);
+  top.mass = sp.wall_mass > 0 ? sp.wall_mass : 1.0;
+  top.force = -sp.force;
+  s->walls.push_back(top);
+  s->pressure = sp.force / (2 * r);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode BuildLattice(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  const PetscInt m = std::max((PetscInt)1, (PetscInt)std::lround(std::sqrt((double)sp.n)));
+  const double r = 0.5;
+  s->box = Box{0.0, 2 * r * m, 0.0, 2 * r * m, false};
+  for (PetscInt a = 0; a < m; ++a)
+    for (PetscInt b = 0; b < m; ++b) {
+      const PetscInt k = s->p.add_disk(a * m + b, r + 2 * r * b, r + 2 * r * a, r, s->mat.rho);
+      if (b == 0) s->p.fx[k] += sp.force;
+      if (b == m - 1) s->p.fx[k] -= sp.force;
+      if (a == 0) s->p.fy[k] += sp.force;
+      if (a == m - 1) s->p.fy[k] -= sp.force;
+    }
+  s->has_particle_forces = true;
+  s->pressure = sp.force / (2 * r);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode BuildPacking(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  PetscCall(BuildCompressedPacking(sp, s, nullptr));
+  for (Wall &w : s->walls) w.mu = sp.mu_wall;
+  s->mat.mu_p = sp.mu;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode BuildShear(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  PetscCall(BuildCompressedPacking(sp, s, nullptr));
+  s->mat.mu_p = sp.mu;
+  // Both walls under the pressure, free in y, moving at -V (bottom) and +V (top); the
+  // granular layer starts with the linear profile from -V to +V (5.2).
+  Wall &bot = s->walls[0], &top = s->walls[1];
+  bot.mu = top.mu = sp.mu_wall;
+  bot.mass = top.mass;
+  bot.force = -top.force;
+  bot.v_tangent = -sp.velocity;
+  top.v_tangent = +sp.velocity;
+  const double y0 = bot.pos, h = top.pos - bot.pos;
+  for (PetscInt k = 0; k < s->p.size(); ++k) {
+    s->p.vx[k] = -sp.velocity + 2 * sp.velocity * (s->p.y[k] - y0) / h;
+    s->p.vy[k] = 0;
+    s->p.w[k] = 0;
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode BuildGas(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  std::mt19937_64 rng(sp.seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  const double area = kMeanDiskArea * sp.n / 0.82;
+  const double Lx = std::sqrt(area * sp.aspect), Ly = 5 * area / Lx;  // solid fraction ~0.16
+  s->box = Box{0.0, Lx, 0.0, Ly, true};
+  const PetscInt ncol = std::max((PetscInt)1, (PetscInt)std::floor(Lx / 1.05));
+  const double sx = Lx / ncol;
+  const PetscInt nrow = (sp.n + ncol - 1) / ncol;
+  const double sy = std::max(1.05, (Ly - 1.0) / std::max<PetscInt>(nrow, 1));
+  for (PetscInt k = 0; k < sp.n; ++k) {
+    const double r = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
+    const double jx = 0.5 * (sx - 2 * r) * (2 * U(rng) - 1), jy = 0.5 * (sy - 2 * r) * (2 * U(rng) - 1);
+    const double th = 2 * M_PI * U(rng);
+    s->p.add_disk(k, (k % ncol + 0.5) * sx + jx, 0.5 + (k / ncol + 0.5) * sy + jy, r, s->mat.rho, std::cos(th), std::sin(th));
+  }
+  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, sp.mu_wall));
+  Wall top = make_wall("top", 1, -1, 1.0 + nrow * sy, sp.mu_wall);
+  top.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Lx / 0.9;
+  top.force = -sp.pressure * Lx;
+  s->walls.push_back(top);
+  s->mat.mu_p = sp.mu;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode BuildPiston(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  PetscCall(BuildCompressedPacking(sp, s, nullptr));
+  s->mat.mu_p = sp.mu;
+  s->walls.pop_back();  // no top wall
+  s->gy = -sp.gravity;
+  double mass = 0;
+  for (PetscInt k = 0; k < s->p.size(); ++k) mass += s->p.m[k];
+  Wall &bot = s->walls[0];
+  bot.mu = sp.mu_wall;
+  bot.mass = sp.wall_mass > 0 ? sp.wall_mass : mass / std::sqrt((double)s->p.size());
+  bot.force = 2.0 * mass * sp.gravity;  // twice the weight: the bottom pushes up
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt *steps_used)
+{
+  PetscFunctionBeginUser;
+  std::mt19937_64 rng(sp.seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  const double area = kMeanDiskArea * sp.n / 0.82;
+  const double Lx = std::sqrt(area * sp.aspect);
+  PetscCheck(Lx >= 4.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+             "A packing of %" PetscInt_FMT " disks with aspect %g is narrower than 4 diameters: use more disks or a larger -cd_aspect", sp.n, sp.aspect);
+  const PetscInt ncol = std::max((PetscInt)1, (PetscInt)std::floor(Lx / 1.1));
+  const double sx = Lx / ncol, sy = 1.1;
+  const PetscInt nrow = (sp.n + ncol - 1) / ncol;
+  s->box = Box{0.0, Lx, 0.0, nrow * sy + 1.0, true};
+  for (PetscInt k = 0; k < sp.n; ++k) {
+    const double r = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
+    const double jx = 0.5 * (sx - 2 * r) * (2 * U(rng) - 1), jy = 0.5 * (sy - 2 * r) * (2 * U(rng) - 1);
+    s->p.add_disk(k, (k % ncol + 0.5) * sx + jx, 0.5 + (k / ncol + 0.5) * sy + jy, r, s->mat.rho);
+  }
+  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, 0.0));
+  Wall top = make_wall("top", 1, -1, 1.0 + nrow * sy, 0.0);
+  top.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Lx / 0.9;
+  top.force = -sp.pressure * Lx;
+  s->walls.push_back(top);
+  s->pressure = sp.pressure;
+  s->dt = sp.dt;
+  s->n_global = sp.n;
+  s->p.n_native = s->p.size();
+  // Compress frictionless (denser, 5.2) until at rest.
+  Simulation sim;
+  sim.scene = *s;
+  sim.scene.mat.mu_p = 0;
+  sim.solver.max_sweeps = sp.prep_sweeps;
+  sim.solver.convergence = Convergence::Global;
+  sim.solver.seed = sp.seed;
+  PetscCall(sim.setup());
+  PetscInt k = 0, calm = 0;
+  for (k = 0; k < sp.prep_steps; ++k) {
+    PetscCall(sim.step());
+    const double ke = sim.kinetic_energy() / sp.n;
+    if (sp.prep_monitor && k % 100 == 0)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  prep step %5" PetscInt_FMT " ke/n %.3e wall y %.4f v %.3e sweeps %" PetscInt_FMT "\n", k, ke,
+                            sim.scene.walls[1].pos, sim.scene.walls[1].v_normal, sim.last.solve.sweeps));
+    calm = (ke < sp.prep_tol && std::abs(sim.scene.walls[1].v_normal) < 1e-3) ? calm + 1 : 0;
+    if (calm >= 10 && k > 50) break;
+  }
+  // Keep the geometry, start the scene at rest and at time 0.
+  *s = sim.scene;
+  for (PetscInt q = 0; q < s->p.size(); ++q) s->p.vx[q] = s->p.vy[q] = s->p.w[q] = 0;
+  s->walls[1].v_normal = 0;
+  s->box.yhi = s->walls[1].pos;
+  s->time = 0;
+  s->step = 0;
+  if (steps_used) *steps_used = k;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SceneRegister(const char *name, SceneBuilder fn)
+{
+  PetscFunctionBeginUser;
+  PetscCall(PetscFunctionListAdd(&SceneList, name, fn));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SceneRegisterAll()
+{
+  static bool done = false;
+  PetscFunctionBeginUser;
+  if (done) PetscFunctionReturn(0);
+  done = true;
+  PetscCall(SceneRegister("chain", BuildChain));
+  PetscCall(SceneRegister("lattice", BuildLattice));
+  PetscCall(SceneRegister("packing", BuildPacking));
+  PetscCall(SceneRegister("shear", BuildShear));
+  PetscCall(SceneRegister("gas", BuildGas));
+  PetscCall(SceneRegister("piston", BuildPiston));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
+{
+  char name[64];
+  PetscBool set;
+  PetscInt seed = (PetscInt)sp->seed;
+  PetscFunctionBeginUser;
+  PetscCall(SceneRegisterAll());
+  PetscCall(PetscStrncpy(name, sp->name.c_str(), sizeof(name)));
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Scene options", "Scene");
+  PetscCall(PetscOptionsFList("-cd_scene", "Scene", "SceneBuild", SceneList, name, name, sizeof(name), &set));
+  PetscCall(PetscOptionsInt("-cd_n", "Number of disks (chain length, lattice ~n, packings)", "SceneBuild", sp->n, &sp->n, &set));
+  PetscCall(PetscOptionsReal("-cd_dt", "Time step", "SceneBuild", sp->dt, &sp->dt, &set));
+  PetscCall(PetscOptionsReal("-cd_mu", "Particle-particle friction mu_P", "SceneBuild", sp->mu, &sp->mu, &set));
+  PetscCall(PetscOptionsReal("-cd_mu_wall", "Particle-wall friction mu_W", "SceneBuild", sp->mu_wall, &sp->mu_wall, &set));
+  PetscCall(PetscOptionsReal("-cd_mu_roll", "Rolling friction mu_r (length; 0 = off)", "SceneBuild", sp->mu_roll, &sp->mu_roll, &set));
+  PetscCall(PetscOptionsReal("-cd_pressure", "Confining pressure P", "SceneBuild", sp->pressure, &sp->pressure, &set));
+  PetscCall(PetscOptionsReal("-cd_velocity", "Wall velocity V (shear: walls at -V and +V)", "SceneBuild", sp->velocity, &sp->velocity, &set));
+  PetscCall(PetscOptionsReal("-cd_force", "Force F (chain plate, lattice outer disks)", "SceneBuild", sp->force, &sp->force, &set));
+  PetscCall(PetscOptionsReal("-cd_aspect", "Lx/Ly of packings", "SceneBuild", sp->aspect, &sp->aspect, &set));
+  PetscCall(PetscOptionsReal("-cd_dmin", "Smallest diameter over the largest (polydispersity)", "SceneBuild", sp->dmin, &sp->dmin, &set));
+  PetscCall(PetscOptionsReal("-cd_wall_mass", "Mass of the free walls (0: one layer of disks)", "SceneBuild", sp->wall_mass, &sp->wall_mass, &set));
+  PetscCall(PetscOptionsReal("-cd_gravity", "Gravity (piston)", "SceneBuild", sp->gravity, &sp->gravity, &set));
+  PetscCall(PetscOptionsInt("-cd_seed", "Seed of the scene's random numbers", "SceneBuild", seed, &seed, &set));
+  PetscCall(PetscOptionsInt("-cd_prep_steps", "Cap on compression steps when preparing packings", "SceneBuild", sp->prep_steps, &sp->prep_steps, &set));
+  PetscCall(PetscOptionsReal("-cd_prep_tol", "Kinetic energy per disk that ends the compression", "SceneBuild", sp->prep_tol, &sp->prep_tol, &set));
+  PetscCall(PetscOptionsInt("-cd_prep_sweeps", "Sweep cap during preparation", "SceneBuild", sp->prep_sweeps, &sp->prep_sweeps, &set));
+  PetscCall(PetscOptionsBool("-cd_prep_monitor", "Print the compression", "SceneBuild", sp->prep_monitor, &sp->prep_monitor, &set));
+  PetscOptionsEnd();
+  sp->name = name;
+  sp->seed = (std::uint64_t)seed;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SceneParamsView(const SceneParams &sp)
+{
+  PetscFunctionBeginUser;
+  PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                        "  scene %s n %" PetscInt_FMT " dt %g mu %g mu_wall %g mu_roll %g pressure %g velocity %g force %g aspect %g dmin %g wall_mass %g seed %llu\n",
+                        sp.name.c_str(), sp.n, sp.dt, sp.mu, sp.mu_wall, sp.mu_roll, sp.pressure, sp.velocity, sp.force, sp.aspect,
+                        sp.dmin, sp.wall_mass, (unsigned long long)sp.seed));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SceneBuild(const SceneParams &sp, Scene *s)
+{
+  SceneBuilder fn = nullptr;
+  PetscFunctionBeginUser;
+  PetscCall(SceneRegisterAll());
+  PetscCall(PetscFunctionListFind(SceneList, sp.name.c_str(), &fn));
+  PetscCheck(fn, PETSC_COMM_WORLD, PETSC_ERR_ARG_UNKNOWN_TYPE, "Unknown scene -cd_scene %s (see -help for the list)", sp.name.c_str());
+  PetscCheck(sp.n >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_n %" PetscInt_FMT " must be >= 1", sp.n);
+  PetscCheck(sp.dt > 0 && std::isfinite(sp.dt), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_dt %g must be positive", sp.dt);
+  PetscCheck(sp.mu >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_mu %g must be >= 0", sp.mu);
+  PetscCheck(sp.mu_wall >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_mu_wall %g must be >= 0", sp.mu_wall);
+  PetscCheck(sp.mu_roll >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_mu_roll %g must be >= 0", sp.mu_roll);
+  PetscCheck(sp.pressure > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_pressure %g must be positive", sp.pressure);
+  PetscCheck(sp.force >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_force %g must be >= 0", sp.force);
+  PetscCheck(sp.aspect > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_aspect %g must be positive", sp.aspect);
+  PetscCheck(sp.dmin > 0 && sp.dmin <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_dmin %g must lie in (0, 1]", sp.dmin);
+  PetscCheck(sp.wall_mass >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_wall_mass %g must be >= 0", sp.wall_mass);
+  *s = Scene();
+  s->name = sp.name;
+  s->dt = sp.dt;
+  s->mat.mu_p = sp.mu;
+  s->mat.mu_w = sp.mu_wall;
+  s->mat.mu_r = sp.mu_roll;
+  s->pressure = sp.pressure;
+  PetscCall(fn(sp, s));
+  s->mat.mu_r = sp.mu_roll;
+  s->dt = sp.dt;
+  s->p.n_native = s->p.size();
+  s->n_global = s->p.size();
+  PetscCall(SceneValidate(*s));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SceneValidate(const Scene &s)
+{
+  PetscFunctionBeginUser;
+  const Particles &p = s.p;
+  PetscCheck(s.dt > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Time step %g must be positive", s.dt);
+  PetscCheck(s.mat.mu_p >= 0 && s.mat.mu_r >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Friction coefficients must be >= 0");
+  for (PetscInt k = 0; k < p.size(); ++k) {
+    PetscCheck(p.r[k] > 0 && std::isfinite(p.r[k]), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Particle %" PetscInt_FMT " has radius %g", p.gid[k], p.r[k]);
+    PetscCheck(p.m[k] > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Particle %" PetscInt_FMT " has mass %g", p.gid[k], p.m[k]);
+    PetscCheck(std::isfinite(p.x[k]) && std::isfinite(p.y[k]), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Particle %" PetscInt_FMT " has a non-finite position", p.gid[k]);
+  }
+  for (size_t a = 0; a < s.walls.size(); ++a) {
+    const Wall &wa = s.walls[a];
+    PetscCheck(wa.mu >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Wall %s has mu %g < 0", wa.name.c_str(), wa.mu);
+    PetscCheck(!(wa.free() && wa.mass <= 0), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Wall %s has mass %g", wa.name.c_str(), wa.mass);
+    for (size_t b = 0; b < s.walls.size(); ++b) {
+      const Wall &wb = s.walls[b];
+      if (a == b || wa.axis != wb.axis || wa.side != +1 || wb.side != -1) continue;
+      PetscCheck(wb.pos - wa.pos >= 2 * p.max_radius() * (1 - 1e-12), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+                 "Walls %s (at %g) and %s (at %g) overlap or leave less than one particle diameter between them",
+                 wa.name.c_str(), wa.pos, wb.name.c_str(), wb.pos);
+    }
+    for (PetscInt k = 0; k < p.size(); ++k) {
+      const double c = wa.axis == 1 ? p.y[k] : p.x[k];
+      PetscCheck(wa.side * (c - wa.pos) > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+                 "Particle %" PetscInt_FMT " lies on the wrong side of wall %s", p.gid[k], wa.name.c_str());
+    }
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd

@@ -1,0 +1,251 @@
+// Engine physics on one rank: the single-contact solve case by case against hand-derived
+// values, cell detection against brute force, the chain's exact forces, the lattice's
+// exact forces, momentum conservation of a free cluster, every scene running.
+#include "nscd/detect.hpp"
+#include "nscd/local2d.hpp"
+#include "nscd/scenes.hpp"
+#include "nscd/sim.hpp"
+#include "nscd_test.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+
+using namespace nscd;
+
+// ---- single contact (thesis 4.2.3, Fig. 4.3) ----------------------------------------
+// W = diag(2, 5) (two unit-mass disks: Wnn = 1 + 1, Wtt = Wnn + r^2/I ...), hand values.
+TEST(LocalSolve, OpenWhenGapStaysOpen)
+{
+  double rn = 7, rt = 3;
+  EXPECT_EQ(solve_local_2d(2, 0, 5, 0.1, 4.0, 0.5, rn, rt), ContactState::Open);
+  EXPECT_EQ(rn, 0);
+  EXPECT_EQ(rt, 0);
+}
+
+TEST(LocalSolve, StickGivesZeroRelativeVelocity)
+{
+  // qn = -2, qt = 1: stick R = -W^-1 q = (1, -0.2); |Rt| = 0.2 <= 0.5 * 1.
+  double rn, rt;
+  EXPECT_EQ(solve_local_2d(2, 0, 5, -2, 1, 0.5, rn, rt), ContactState::Stick);
+  EXPECT_DOUBLE_EQ(rn, 1.0);
+  EXPECT_DOUBLE_EQ(rt, -0.2);
+}
+
+TEST(LocalSolve, SlidePlusAndMinus)
+{
+  // qt = 10: stick would need Rt = -2 > mu Rn = 0.5: slides with u_t > 0, Rt = -mu Rn.
+  double rn, rt;
+  EXPECT_EQ(solve_local_2d(2, 0, 5, -2, 10, 0.5, rn, rt), ContactState::SlidePlus);
+  EXPECT_DOUBLE_EQ(rn, 1.0);
+  EXPECT_DOUBLE_EQ(rt, -0.5);
+  EXPECT_GT(5 * rt + 10, 0);  // u_t = Wtt Rt + qt = 7.5 > 0
+  EXPECT_EQ(solve_local_2d(2, 0, 5, -2, -10, 0.5, rn, rt), ContactState::SlideMinus);
+  EXPECT_DOUBLE_EQ(rn, 1.0);
+  EXPECT_DOUBLE_EQ(rt, 0.5);
+}
+
+TEST(LocalSolve, CoupledWSlide)
+{
+  // W = [[2, 1], [1, 3]], q = (-1, 4), mu = 0.2. Stick: R = -W^-1 q = (1.4, -1.8): outside.
+  // Slide+: Rn (2 - 0.2) = 1 -> Rn = 5/9, Rt = -1/9; u_t = 5/9 - 3/9 + 4 > 0.
+  double rn, rt;
+  EXPECT_EQ(solve_local_2d(2, 1, 3, -1, 4, 0.2, rn, rt), ContactState::SlidePlus);
+  EXPECT_NEAR(rn, 5.0 / 9.0, 1e-15);
+  EXPECT_NEAR(rt, -1.0 / 9.0, 1e-15);
+  EXPECT_NEAR(natural_residual2_2d(0.2, rn, rt, 2 * rn + rt - 1, rn + 3 * rt + 4), 0.0, 1e-28);
+}
+
+TEST(LocalSolve, DiagonalKernelMatchesGeneral)
+{
+  std::mt19937_64 g(3);
+  std::uniform_real_distribution<double> U(-3, 3), P(0.1, 4), M(0, 2);
+  for (int k = 0; k < 2000; ++k) {
+    const double Wnn = P(g), Wtt = P(g), qn = U(g), qt = U(g), mu = M(g);
+    double rn1, rt1;
+    ContactState s1 = solve_local_2d(Wnn, 0, Wtt, qn, qt, mu, rn1, rt1);
+    // Kernel form: start from some R0, current u = W R0 + q.
+    double rn = std::abs(U(g)), rt = U(g);
+    const double un = Wnn * rn + qn, ut = Wtt * rt + qt;
+    ContactState s2 = solve_local_2d_diag(1 / Wnn, 1 / Wtt, un, ut, mu, rn, rt);
+    EXPECT_EQ((int)s1, (int)s2);
+    EXPECT_NEAR(rn, rn1, 1e-12);
+    EXPECT_NEAR(rt, rt1, 1e-12);
+    EXPECT_LT(natural_residual2_2d(mu, rn, rt, Wnn * rn + qn, Wtt * rt + qt), 1e-20);
+  }
+}
+
+TEST(LocalSolve, ConeProjection)
+{
+  double n = 1, t = 0.3;
+  project_cone_2d(0.5, n, t);  // inside: unchanged
+  EXPECT_EQ(n, 1);
+  EXPECT_EQ(t, 0.3);
+  n = -1; t = 0.2;
+  project_cone_2d(0.5, n, t);  // in the polar cone: to 0
+  EXPECT_EQ(n, 0);
+  EXPECT_EQ(t, 0);
+  n = 1; t = 2;
+  project_cone_2d(0.5, n, t);  // onto the boundary t = mu n, orthogonally
+  EXPECT_NEAR(t, 0.5 * n, 1e-15);
+  EXPECT_NEAR((1 - n) * 1 + (2 - t) * 0.5, 0.0, 1e-15);  // residual orthogonal to the edge (1, mu)
+}
+
+// ---- detection ------------------------------------------------------------------------
+static Scene random_scene(std::uint64_t seed, PetscInt n, bool periodic)
+{
+  Scene s;
+  std::mt19937_64 g(seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  s.box = Box{0, 20, 0, 20, periodic};
+  for (PetscInt k = 0; k < n; ++k)
+    s.p.add_disk(1000 + 7 * k, 20 * U(g), 0.5 + 19 * U(g), 0.4 + 0.1 * U(g), 1.0);
+  s.p.n_native = n;
+  Wall b; b.axis = 1; b.side = +1; b.pos = 0;
+  Wall t; t.axis = 1; t.side = -1; t.pos = 20;
+  s.walls = {b, t};
+  if (!periodic) {
+    Wall l; l.axis = 0; l.side = +1; l.pos = 0;
+    s.walls.push_back(l);
+  }
+  return s;
+}
+
+static std::map<std::uint64_t, double> by_key(const Contacts &c)
+{
+  std::map<std::uint64_t, double> m;
+  for (PetscInt k = 0; k < c.pp.size(); ++k) m[c.pp.key[k]] = c.pp.gap[k];
+  for (PetscInt k = 0; k < c.pw.size(); ++k) m[c.pw.key[k]] = c.pw.gap[k];
+  return m;
+}
+
+TEST(Detect, CellsEqualBruteForce)
+{
+  for (bool periodic : {true, false})
+    for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+      Scene s = random_scene(seed, 300, periodic);
+      Contacts a, b;
+      DetectOptions o;
+      DetectStats st;
+      const double range = 0.15;
+      ASSERT_EQ(detect_contacts(s, a, o, range, &st), 0);
+      detect_brute_force(s, b, range);
+      auto ma = by_key(a), mb = by_key(b);
+      EXPECT_EQ(ma.size(), mb.size());
+      EXPECT_GT(ma.size(), 50u);
+      for (auto &e : mb) {
+        auto it = ma.find(e.first);
+        ASSERT_TRUE(it != ma.end());
+        EXPECT_NEAR(it->second, e.second, 1e-12);
+      }
+      EXPECT_LT(st.pairs_tested, 300 * 299 / 2 / 4);  // O(N), not all pairs
+    }
+}
+
+TEST(Detect, PeriodicImageContact)
+{
+  Scene s;
+  s.box = Box{0, 10, 0, 10, true};
+  s.p.add_disk(0, 0.3, 5, 0.5, 1);
+  s.p.add_disk(1, 9.8, 5, 0.5, 1);  // touches 0 through the periodic boundary (gap -0.5)
+  s.p.n_native = 2;
+  Contacts c;
+  ASSERT_EQ(detect_contacts(s, c, DetectOptions(), 0.01, nullptr), 0);
+  ASSERT_EQ(c.pp.size(), 1);
+  EXPECT_NEAR(c.pp.gap[0], 0.5 - 1.0, 1e-12);
+  EXPECT_NEAR(c.pp.row[0].nx, -1.0, 1e-12);  // from 0 (x=0.3) to 1 (image at -0.2)
+}
+
+// ---- whole solves -----------------------------------------------------------------------
+static void solve_tight(Simulation &sim, double tol, PetscInt max_sweeps)
+{
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = tol;
+  sim.solver.max_sweeps = max_sweeps;
+  sim.solver.check_interval = 10;
+}
+
+TEST(Chain, ForcesEqualF)
+{
+  for (PetscInt n : {1, 8, 24}) {
+    SceneParams sp;
+    sp.name = "chain";
+    sp.n = n;
+    sp.force = 2.0;
+    sp.dt = 0.01;
+    Simulation sim;
+    ASSERT_EQ(SceneBuild(sp, &sim.scene), 0);
+    solve_tight(sim, 1e-13, 400000);
+    sim.solver.order = SweepOrder::Random;
+    ASSERT_EQ(sim.step(), 0);
+    EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged) << "n=" << n;
+    ASSERT_EQ(sim.contacts.pp.size(), n - 1);
+    ASSERT_EQ(sim.contacts.pw.size(), 2);
+    double worst = 0;
+    for (const ContactList *L : {&sim.contacts.pp, &sim.contacts.pw})
+      for (const ContactRow &r : L->row) worst = std::max(worst, std::abs(r.rn / sp.dt - sp.force) / sp.force);
+    EXPECT_LT(worst, 1e-8) << "n=" << n;
+    EXPECT_LT(sim.last.max_penetration, 1e-10);
+  }
+}
+
+TEST(Lattice, RowForcesEqualF)
+{
+  SceneParams sp;
+  sp.name = "lattice";
+  sp.n = 36;
+  sp.force = 1.5;
+  sp.mu = 0.0;  // with friction the static lattice's force network is not unique
+  Simulation sim;
+  ASSERT_EQ(SceneBuild(sp, &sim.scene), 0);
+  solve_tight(sim, 1e-12, 200000);
+  ASSERT_EQ(sim.step(), 0);
+  EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged);
+  EXPECT_EQ(sim.contacts.pp.size(), 2 * 6 * 5);
+  for (const ContactRow &r : sim.contacts.pp.row) {
+    EXPECT_NEAR(r.rn / sp.dt, sp.force, 1e-7 * sp.force);
+    EXPECT_NEAR(r.rt, 0.0, 1e-10);
+  }
+}
+
+TEST(Euler, FreeClusterConservesMomentum)
+{
+  // A cluster of colliding disks, no walls, no gravity: total linear and angular momentum
+  // are conserved by the inelastic frictional collisions (every impulse acts in pairs).
+  Scene s;
+  s.box = Box{-10, 10, -10, 10, false};
+  std::mt19937_64 g(11);
+  std::uniform_real_distribution<double> U(-1, 1);
+  for (int a = 0; a < 6; ++a)
+    for (int b = 0; b < 6; ++b)
+      s.p.add_disk(a * 6 + b, 1.02 * b + 0.01 * U(g), 1.02 * a, 0.4 + 0.1 * std::abs(U(g)), 1.0, U(g), U(g), U(g));
+  s.p.n_native = s.p.size();
+  s.dt = 0.01;
+  s.mat.mu_p = 0.5;
+  auto momentum = [](const Scene &sc, double out[3]) {
+    out[0] = out[1] = out[2] = 0;
+    for (PetscInt k = 0; k < sc.p.size(); ++k) {
+      out[0] += sc.p.m[k] * sc.p.vx[k];
+      out[1] += sc.p.m[k] * sc.p.vy[k];
+      out[2] += sc.p.I[k] * sc.p.w[k] + sc.p.m[k] * (sc.p.x[k] * sc.p.vy[k] - sc.p.y[k] * sc.p.vx[k]);
+    }
+  };
+  Simulation sim;
+  sim.scene = s;
+  sim.solver.max_sweeps = 50;
+  sim.sort_interval = 0;
+  double p0[3], p1[3];
+  momentum(sim.scene, p0);
+  double ke0 = sim.kinetic_energy();
+  ASSERT_EQ(sim.run(20), 0);
+  momentum(sim.scene, p1);
+  EXPECT_GT(sim.last.contacts, 10);
+  for (int k = 0; k < 2; ++k) EXPECT_NEAR(p1[k], p0[k], 1e-12);
+  // Angular momentum about the origin at the positions x(t+dt) = x + dt v(t+dt) is
+  // conserved exactly by the semi-implicit Euler step only for central impulses at the
+  // contact points; the impulses act at r_i n, so L changes by O(dt^2) per step.
+  EXPECT_NEAR(p1[2], p0[2], 1e-6 * (1 + std::abs(p0[2])));
+  EXPECT_LT(sim.kinetic_energy(), ke0);  // inelastic: energy is dissipated
+}
