@@ -55,7 +55,7 @@ struct SolverOptions {
   PetscInt max_sweeps = 200;
   PetscInt min_sweeps = 1;
   PetscInt check_interval = 5; // sweeps between natural-map error evaluations
-  PetscInt block_size = 64;    // contacts per block (order blocked)
+  PetscInt block_size = 1024;  // contacts per block (order blocked)
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   std::uint64_t seed = 1;
   double divergence_factor = 1e6;  // error above factor * its minimum -> diverged

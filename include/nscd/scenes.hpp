@@ -20,7 +20,7 @@ namespace nscd {
 struct SceneParams {
   std::string name = "packing";
   PetscInt n = 511;
-  double dt = 0.01;
+  double dt = 0.02;
   double mu = 0.5;          // mu_P
   double mu_wall = 0.5;     // mu_W
   double mu_roll = 0.0;     // mu_r
@@ -35,6 +35,8 @@ struct SceneParams {
   PetscInt prep_steps = 5000;  // cap on the compression of packings
   double prep_tol = 1e-6;      // kinetic energy per particle ending the compression
   PetscInt prep_sweeps = 200;  // sweep cap during preparation
+  double prep_solver_tol = 1e-3; // natural-map tolerance during preparation
+  double prep_mu = 0.0;          // friction during preparation (thesis 5.2: frictionless)
   PetscBool prep_monitor = PETSC_FALSE;
 };
 
@@ -56,4 +58,10 @@ PetscErrorCode SceneValidate(const Scene &s);
 // until at rest (kinetic energy per particle below prep_tol).
 PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt *steps_used);
 
+} // namespace nscd
+
+namespace nscd {
+// Copies a scene periodic in x `copies` times side by side (ids renumbered, wall forces
+// scaled): large packings for benchmarks without compressing them.
+PetscErrorCode SceneTileX(const Scene &base, PetscInt copies, Scene *out);
 } // namespace nscd

@@ -160,9 +160,12 @@ PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt 
   // Compress frictionless (denser, 5.2) until at rest.
   Simulation sim;
   sim.scene = *s;
-  sim.scene.mat.mu_p = 0;
+  sim.scene.mat.mu_p = sp.prep_mu;
+  for (Wall &w : sim.scene.walls) w.mu = sp.prep_mu;
   sim.solver.max_sweeps = sp.prep_sweeps;
-  sim.solver.convergence = Convergence::Global;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = sp.prep_solver_tol;
+  sim.solver.check_interval = 5;
   sim.solver.seed = sp.seed;
   PetscCall(sim.setup());
   PetscInt k = 0, calm = 0;
@@ -233,6 +236,8 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   PetscCall(PetscOptionsInt("-cd_seed", "Seed of the scene's random numbers", "SceneBuild", seed, &seed, &set));
   PetscCall(PetscOptionsInt("-cd_prep_steps", "Cap on compression steps when preparing packings", "SceneBuild", sp->prep_steps, &sp->prep_steps, &set));
   PetscCall(PetscOptionsReal("-cd_prep_tol", "Kinetic energy per disk that ends the compression", "SceneBuild", sp->prep_tol, &sp->prep_tol, &set));
+  PetscCall(PetscOptionsReal("-cd_prep_solver_tol", "Natural-map tolerance of the solves during preparation", "SceneBuild", sp->prep_solver_tol, &sp->prep_solver_tol, &set));
+  PetscCall(PetscOptionsReal("-cd_prep_mu", "Friction during preparation (0: frictionless, denser, slower to settle)", "SceneBuild", sp->prep_mu, &sp->prep_mu, &set));
   PetscCall(PetscOptionsInt("-cd_prep_sweeps", "Sweep cap during preparation", "SceneBuild", sp->prep_sweeps, &sp->prep_sweeps, &set));
   PetscCall(PetscOptionsBool("-cd_prep_monitor", "Print the compression", "SceneBuild", sp->prep_monitor, &sp->prep_monitor, &set));
   PetscOptionsEnd();
@@ -315,4 +320,32 @@ PetscErrorCode SceneValidate(const Scene &s)
   PetscFunctionReturn(0);
 }
 
+} // namespace nscd
+
+namespace nscd {
+PetscErrorCode SceneTileX(const Scene &base, PetscInt copies, Scene *out)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(base.box.periodic_x, PETSC_COMM_WORLD, PETSC_ERR_ARG_WRONG, "Only a scene periodic in x can be tiled");
+  PetscCheck(copies >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "Tile count must be >= 1");
+  const Particles &p = base.p;
+  const double Lx = base.box.Lx();
+  *out = base;
+  out->p.clear();
+  out->p.reserve(p.size() * copies);
+  for (PetscInt c = 0; c < copies; ++c)
+    for (PetscInt k = 0; k < p.size(); ++k) {
+      const PetscInt q = out->p.add_disk(c * p.size() + k, p.x[k] + c * Lx, p.y[k], p.r[k], 1.0, p.vx[k], p.vy[k], p.w[k]);
+      out->p.m[q] = p.m[k]; out->p.I[q] = p.I[k]; out->p.inv_m[q] = p.inv_m[k]; out->p.inv_I[q] = p.inv_I[k];
+      out->p.fx[q] = p.fx[k]; out->p.fy[q] = p.fy[k]; out->p.theta[q] = p.theta[k];
+    }
+  out->p.n_native = out->p.size();
+  out->n_global = out->p.size();
+  out->box.xhi = base.box.xlo + copies * Lx;
+  for (Wall &w : out->walls) {
+    w.force *= copies;
+    if (w.free()) w.mass *= copies;
+  }
+  PetscFunctionReturn(0);
+}
 } // namespace nscd

@@ -1,0 +1,301 @@
+static const char help[] =
+  "nscd-sim: contact dynamics of rigid frictional disks (thesis ch. 4, 5, 9).\n"
+  "\n"
+  "Sample runs:\n"
+  "  nscd-sim -cd_scene chain -cd_n 64 -cd_steps 1 -cd_convergence natural -cd_tol 1e-10\n"
+  "  nscd-sim -cd_scene shear -cd_n 511 -cd_steps 4000 -cd_output out/shear -cd_summary out/s.json\n"
+  "  mpiexec -n 2 nscd-sim -cd_scene packing -cd_n 2000 -cd_from_scratch -log_view\n"
+  "\n"
+  "Every parameter is a PETSc option under -cd_ (-help lists them with defaults).\n";
+
+// Description: builds a scene from the registry, steps it (detect, assemble, solve,
+// integrate; each a PetscLogEvent), measures (thesis 5.4) and writes the per-step CSV,
+// HDF5/XDMF snapshots and a JSON summary.
+//   1. Initialize PETSc/MPI and read the options; print the options in effect.
+//   2. Build (or restart) the scene.
+//   3. Step; measure every -cd_measure_every steps; write snapshots.
+//   4. Write the summary; exit non-zero on a diverged solve when asked to.
+#include "nscd/io.hpp"
+#include "nscd/measure.hpp"
+#include "nscd/scenes.hpp"
+#include "nscd/sim.hpp"
+
+#include <petscsys.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+using namespace nscd;
+
+namespace {
+
+struct RunOptions {
+  PetscInt steps = 100;
+  char output[PETSC_MAX_PATH_LEN] = "";
+  PetscInt output_every = 0;  // 0: first and last step only
+  char summary[PETSC_MAX_PATH_LEN] = "";
+  char csv[PETSC_MAX_PATH_LEN] = "";
+  char load[PETSC_MAX_PATH_LEN] = "";
+  PetscInt measure_every = 10;
+  double stripe_dy = 1.0;
+  double steady_fraction = 0.5;  // averages use the last (1 - f) of the steps
+  PetscBool from_scratch = PETSC_FALSE;
+  PetscBool error_if_not_converged = PETSC_FALSE;
+  PetscBool quiet = PETSC_FALSE;
+};
+
+PetscErrorCode ReadRunOptions(RunOptions *o)
+{
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Run options", "nscd-sim");
+  PetscCall(PetscOptionsInt("-cd_steps", "Time steps to run", "", o->steps, &o->steps, &set));
+  PetscCall(PetscOptionsString("-cd_output", "Base path of the HDF5 (.h5) and XDMF (.xdmf) snapshots", "", o->output, o->output, sizeof(o->output), &set));
+  PetscCall(PetscOptionsInt("-cd_output_every", "Steps between snapshots (0: first and last)", "", o->output_every, &o->output_every, &set));
+  PetscCall(PetscOptionsString("-cd_summary", "JSON summary file", "", o->summary, o->summary, sizeof(o->summary), &set));
+  PetscCall(PetscOptionsString("-cd_csv", "Per-step CSV (default: <output>.csv when -cd_output is set)", "", o->csv, o->csv, sizeof(o->csv), &set));
+  PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material)", "", o->load, o->load, sizeof(o->load), &set));
+  PetscCall(PetscOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
+  PetscCall(PetscOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
+  PetscCall(PetscOptionsReal("-cd_steady_fraction", "Fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
+  PetscCall(PetscOptionsBool("-cd_from_scratch", "Forget the impulses before every solve (forces from scratch)", "", o->from_scratch, &o->from_scratch, &set));
+  PetscCall(PetscOptionsBool("-cd_error_if_not_converged", "Exit non-zero when a solve diverges or hits the sweep cap", "", o->error_if_not_converged, &o->error_if_not_converged, &set));
+  PetscCall(PetscOptionsBool("-cd_quiet", "Print only the summary", "", o->quiet, &o->quiet, &set));
+  PetscOptionsEnd();
+  PetscCheck(o->steps >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steps %" PetscInt_FMT " must be >= 0", o->steps);
+  PetscCheck(o->output_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_output_every must be >= 0");
+  PetscCheck(o->measure_every >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_measure_every must be >= 1");
+  PetscCheck(o->stripe_dy > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_stripe_dy must be positive");
+  PetscCheck(o->steady_fraction >= 0 && o->steady_fraction < 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady_fraction must lie in [0, 1)");
+  if (!o->csv[0] && o->output[0]) PetscCall(PetscSNPrintf(o->csv, sizeof(o->csv), "%s.csv", o->output));
+  PetscFunctionReturn(0);
+}
+
+// Time averages of the measurements over the steady part of the run.
+struct Averages {
+  double samples = 0;
+  double mu_stress = 0, nu = 0, z = 0, inertial = 0;
+  std::vector<double> vx, syy, sxy, nu_y, y;
+  std::vector<double> fphi;
+  WallFrictionAverage wall;
+  void add(const StripeProfile &p, double mu_s, double nu_g, double zz, double I, const Histogram &fp)
+  {
+    if (vx.empty()) {
+      vx.assign(p.size(), 0); syy.assign(p.size(), 0); sxy.assign(p.size(), 0); nu_y.assign(p.size(), 0);
+      y = p.y;
+      fphi.assign(fp.size(), 0);
+    }
+    if ((int)vx.size() != p.size()) return;  // the sample height changed its stripe count
+    for (int k = 0; k < p.size(); ++k) {
+      vx[k] += p.vx[k];
+      syy[k] += p.sc[k].yy + p.sf[k].yy + p.sr[k].yy;
+      sxy[k] += p.sc[k].xy + p.sf[k].xy;
+      nu_y[k] += p.nu[k];
+    }
+    for (int k = 0; k < fp.size(); ++k) fphi[k] += fp.count[k];
+    if (std::isfinite(mu_s)) mu_stress += mu_s;
+    nu += nu_g; z += zz;
+    if (std::isfinite(I)) inertial += I;
+    samples += 1;
+  }
+  std::vector<double> mean(const std::vector<double> &v) const
+  {
+    std::vector<double> m(v);
+    for (double &x : m) x /= std::max(samples, 1.0);
+    return m;
+  }
+};
+
+PetscErrorCode Run()
+{
+  PetscFunctionBeginUser;
+  PetscMPIInt size;
+  PetscCallMPI(MPI_Comm_size(PETSC_COMM_WORLD, &size));
+  // 1. Options.
+  SceneParams sp;
+  RunOptions ro;
+  Simulation sim;
+  sim.solver.convergence = Convergence::Global;
+  PetscCall(SceneParamsFromCommandLine(&sp));
+  PetscCall(SolverOptionsFromCommandLine(&sim.solver));
+  PetscCall(ReadRunOptions(&ro));
+  PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_sort_interval", &sim.sort_interval, nullptr));
+  PetscCall(PetscOptionsGetReal(nullptr, nullptr, "-cd_contact_margin", &sim.detect_opts.margin, nullptr));
+  PetscCheck(size == 1, PETSC_COMM_WORLD, PETSC_ERR_SUP, "nscd-sim runs on one rank in this version; the distributed sweep is issue 3 (use mpiexec -n 1)");
+  if (!ro.quiet) {
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", NSCD_GIT_REV, size));
+    PetscCall(SceneParamsView(sp));
+    PetscCall(SolverOptionsView(sim.solver));
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  steps %" PetscInt_FMT " output '%s' every %" PetscInt_FMT " summary '%s' csv '%s' measure_every %" PetscInt_FMT " from_scratch %d\n",
+                          ro.steps, ro.output, ro.output_every, ro.summary, ro.csv, ro.measure_every, (int)ro.from_scratch));
+  }
+  // 2. Scene.
+  double t_build = MPI_Wtime();
+  PetscCall(SceneBuild(sp, &sim.scene));
+  if (ro.load[0]) {
+    WarmStart warm;
+    Scene loaded = sim.scene;
+    PetscCall(read_snapshot(ro.load, -1, loaded, PETSC_COMM_WORLD, &warm));
+    loaded.mat = sim.scene.mat;
+    loaded.name = sim.scene.name;
+    loaded.dt = sp.dt;
+    sim.scene = loaded;
+    sim.scene.p.n_native = sim.scene.p.size();
+    PetscCall(SceneValidate(sim.scene));
+    // Warm start from the file's impulses.
+    Contacts c;
+    DetectOptions dopt;
+    PetscCall(detect_contacts(sim.scene, c, dopt, 2 * max_speed(sim.scene) * sim.scene.dt + dopt.margin, nullptr));
+    PetscCall(apply_warm_start(warm, c));
+    sim.memory.store(c);
+  }
+  t_build = MPI_Wtime() - t_build;
+  PetscCall(sim.setup());
+  StageEvents *ev;
+  PetscCall(RegisterEvents(&ev));
+  if (!ro.quiet)
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "scene %s: %" PetscInt_FMT " disks, %d walls, box [%g, %g] x [%g, %g]%s, built in %.2f s\n",
+                          sim.scene.name.c_str(), sim.scene.n_global, (int)sim.scene.walls.size(), sim.scene.box.xlo, sim.scene.box.xhi,
+                          sim.scene.box.ylo, sim.scene.box.yhi, sim.scene.box.periodic_x ? " periodic in x" : "", t_build));
+
+  // 3. Step, measure, write.
+  SnapshotWriter snap;
+  if (ro.output[0]) PetscCall(snap.open(ro.output, PETSC_COMM_WORLD));
+  StepLog log;
+  const std::vector<std::string> cols = {"step", "time", "contacts", "active", "sweeps", "status", "error", "error_siconos",
+                                         "crit_local", "crit_global", "max_penetration", "max_coulomb", "kinetic_energy",
+                                         "t_detect", "t_assemble", "t_solve", "t_integrate", "t_output", "mu_eff_stress",
+                                         "mu_eff_wall", "solid_fraction", "wall_top_y"};
+  if (ro.csv[0]) PetscCall(log.open(ro.csv, cols, PETSC_COMM_WORLD));
+  Averages avg;
+  double t_output = 0, t_measure = 0;
+  const PetscInt steady_start = (PetscInt)std::floor(ro.steady_fraction * ro.steps);
+  auto write_snapshot = [&]() -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    const double t0 = MPI_Wtime();
+    PetscCall(PetscLogEventBegin(ev->output, 0, 0, 0, 0));
+    PetscCall(snap.write(sim.scene, sim.contacts, PETSC_COMM_WORLD));
+    PetscCall(PetscLogEventEnd(ev->output, 0, 0, 0, 0));
+    t_output += MPI_Wtime() - t0;
+    PetscFunctionReturn(0);
+  };
+  PetscInt not_converged = 0;
+  const double t_run = MPI_Wtime();
+  for (PetscInt k = 0; k < ro.steps; ++k) {
+    if (ro.from_scratch) sim.clear_impulses();
+    PetscCall(sim.step());
+    if (sim.last.solve.status != SolveStatus::Converged) ++not_converged;
+    if (sim.last.solve.status == SolveStatus::Diverged)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: the solve of step %" PetscInt_FMT " diverged (error %g after %" PetscInt_FMT " sweeps)\n",
+                            sim.scene.step, sim.last.solve.error, sim.last.solve.sweeps));
+    double mu_s = NAN, mu_w = NAN, nu = NAN;
+    const bool measure = (k + 1) % ro.measure_every == 0 || k + 1 == ro.steps;
+    if (measure) {
+      const double t0 = MPI_Wtime();
+      PetscCall(PetscLogEventBegin(ev->measure, 0, 0, 0, 0));
+      const Region reg = sample_region(sim.scene);
+      if (reg.height() > ro.stripe_dy) {
+        StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, ro.stripe_dy);
+        // Bulk: stay 3 diameters away from the walls.
+        StressParts bulk = bulk_stress(prof, reg.ylo + 3, reg.yhi - 3);
+        mu_s = mu_eff(bulk);
+        WallForces wf = wall_forces(sim.scene, sim.contacts, PETSC_COMM_WORLD);
+        double ft = 0, fn = 0;
+        for (size_t w = 0; w < wf.ft.size(); ++w) if (wf.axis[w] == 1) { ft += wf.ft[w]; fn += wf.fn[w]; }
+        mu_w = fn > 0 ? ft / fn : NAN;
+        nu = solid_fraction(sim.scene, PETSC_COMM_WORLD);
+        if (k >= steady_start) {
+          Coordination z = coordination(sim.scene, sim.contacts, PETSC_COMM_WORLD);
+          Histogram fp = force_orientation(sim.scene, sim.contacts, PETSC_COMM_WORLD, 18);
+          const double gd = shear_rate(prof, reg.ylo + 3, reg.yhi - 3);
+          const double I = inertial_number(gd, 2 * sim.scene.p.max_radius(), sim.scene.pressure, sim.scene.mat.rho);
+          avg.add(prof, mu_s, nu, z.z, I, fp);
+          avg.wall.add(wf);
+        }
+      }
+      PetscCall(PetscLogEventEnd(ev->measure, 0, 0, 0, 0));
+      t_measure += MPI_Wtime() - t0;
+    }
+    const bool out = snap.is_open() && (k == 0 || k + 1 == ro.steps || (ro.output_every > 0 && (k + 1) % ro.output_every == 0));
+    if (out) PetscCall(write_snapshot());
+    if (log.is_open()) {
+      const StepRecord &r = sim.last;
+      double wall_top = NAN;
+      for (const Wall &wl : sim.scene.walls) if (wl.axis == 1 && wl.side == -1) wall_top = wl.pos;
+      PetscCall(log.row({(double)r.step, r.time, (double)r.contacts, (double)r.active, (double)r.solve.sweeps, (double)r.solve.status,
+                         r.solve.error, r.solve.error_siconos, r.solve.crit_local, r.solve.crit_global, r.max_penetration,
+                         r.max_coulomb, sim.kinetic_energy(), r.t_detect, r.t_assemble, r.t_solve, r.t_integrate, t_output, mu_s, mu_w,
+                         nu, wall_top}));
+    }
+    if (!ro.quiet && (k % std::max<PetscInt>(1, ro.steps / 10) == 0 || k + 1 == ro.steps))
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "step %6" PetscInt_FMT " t %9.3f contacts %7" PetscInt_FMT " sweeps %5" PetscInt_FMT " %-10s error %.2e pen %.2e mu_eff %.3f/%.3f\n",
+                            sim.scene.step, sim.scene.time, sim.last.contacts, sim.last.solve.sweeps, to_string(sim.last.solve.status),
+                            sim.last.solve.error, sim.last.max_penetration, mu_s, mu_w));
+  }
+  const double time_total = MPI_Wtime() - t_run;
+  if (snap.is_open() && ro.steps == 0) {
+    PetscCall(sim.solve_only());
+    PetscCall(write_snapshot());
+  }
+  if (snap.is_open()) PetscCall(snap.close());
+  if (log.is_open()) PetscCall(log.close());
+
+  // 4. Summary.
+  const double ns = sim.contact_updates > 0 ? 1e9 * sim.time_sweeps / sim.contact_updates : 0;
+  JsonWriter js;
+  js.add("scene", sim.scene.name).add("particles", (long long)sim.scene.n_global).add("contacts", (long long)sim.last.contacts)
+    .add("active_contacts", (long long)sim.last.active).add("ranks", (long long)size).add("steps", (long long)sim.steps_done)
+    .add("dt", sim.scene.dt).add("time", sim.scene.time).add("solver", sim.solver.type)
+    .add("sweeps_total", (long long)sim.sweeps_total).add("sweeps_last", (long long)sim.last.solve.sweeps)
+    .add("status_last", to_string(sim.last.solve.status)).add("not_converged_steps", (long long)not_converged)
+    .add("diverged_steps", (long long)sim.n_diverged).add("error_last", sim.last.solve.error)
+    .add("error_siconos_last", sim.last.solve.error_siconos).add("max_penetration", sim.last.max_penetration)
+    .add("max_coulomb_violation", sim.last.max_coulomb).add("time_detect", sim.time_detect).add("time_assemble", sim.time_assemble)
+    .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", t_output)
+    .add("time_measure", t_measure).add("time_total", time_total).add("time_sweeps", sim.time_sweeps)
+    .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", NSCD_GIT_REV);
+  if (avg.samples > 0) {
+    JsonWriter m;
+    m.add("samples", avg.samples).add("mu_eff_stress", avg.mu_stress / avg.samples).add("mu_eff_wall", avg.wall.mu_eff())
+      .add("solid_fraction", avg.nu / avg.samples).add("coordination", avg.z / avg.samples)
+      .add("inertial_number", avg.inertial / avg.samples).add("stripe_y", avg.y).add("velocity_profile", avg.mean(avg.vx))
+      .add("sigma_yy_profile", avg.mean(avg.syy)).add("sigma_xy_profile", avg.mean(avg.sxy)).add("solid_fraction_profile", avg.mean(avg.nu_y))
+      .add("f_phi", avg.mean(avg.fphi));
+    js.add("measurements", m);
+    if (!ro.quiet)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "averages over %g samples: mu_eff (5.6, stress) %.4f  mu_eff (5.7, walls) %.4f  nu %.4f  Z %.3f  I %.3g\n",
+                            avg.samples, avg.mu_stress / avg.samples, avg.wall.mu_eff(), avg.nu / avg.samples, avg.z / avg.samples,
+                            avg.inertial / avg.samples));
+  }
+  if (ro.summary[0]) PetscCall(js.write(ro.summary, PETSC_COMM_WORLD));
+  PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s\n", js.str(0).c_str()));
+  if (ro.error_if_not_converged)
+    PetscCheck(not_converged == 0, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED, "%" PetscInt_FMT " of %" PetscInt_FMT " solves did not converge (%" PetscInt_FMT " diverged)",
+               not_converged, sim.steps_done, sim.n_diverged);
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+  PetscCall(PetscInitialize(&argc, &argv, nullptr, help));
+  // Errors end the run with one clear line and a non-zero exit, not a PETSc trace.
+  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
+  PetscErrorCode ierr = Run();
+  if (ierr) {
+    const char *text = nullptr;
+    char *specific = nullptr;
+    PetscErrorMessage(ierr, &text, &specific);
+    PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: error: %s%s%s\n", specific && specific[0] ? specific : "", specific && specific[0] ? " " : "",
+                text ? (std::string("(") + text + ")").c_str() : "");
+    PetscPopErrorHandler();
+    PetscFinalize();
+    return (int)ierr;
+  }
+  PetscPopErrorHandler();
+  PetscCall(PetscFinalize());
+  return 0;
+}
