@@ -1,0 +1,834 @@
+// HDF5 snapshots with an XDMF index, and restart from them (io.hpp).
+//
+// Everything is gathered to rank 0 (MPI_Gatherv) and written with the serial HDF5 C API
+// from there: simple, robust, independent of the rank count (sorted by id / key), and
+// fast enough up to ~1e6 disks. Rank 0's HDF5 errors are broadcast so that every rank
+// returns the same error code from a collective call.
+#include "nscd/io.hpp"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#ifndef NSCD_GIT_REV
+#define NSCD_GIT_REV "unknown"
+#endif
+
+
+namespace nscd {
+namespace {
+
+constexpr const char *kFormat = "nscd-snapshot-1";
+
+// ---- HDF5 helpers (rank 0 only; they throw std::runtime_error) -----------------------
+
+// Owns one HDF5 identifier of any kind.
+struct Hid {
+  hid_t id = -1;
+  Hid() = default;
+  explicit Hid(hid_t i, const std::string &what = "") : id(i)
+  {
+    if (id < 0) throw std::runtime_error("HDF5: cannot " + what);
+  }
+  Hid(const Hid &) = delete;
+  Hid &operator=(const Hid &) = delete;
+  Hid(Hid &&o) noexcept : id(o.id) { o.id = -1; }
+  ~Hid() { reset(); }
+  void reset()
+  {
+    if (id < 0) return;
+    switch (H5Iget_type(id)) {
+    case H5I_FILE: H5Fclose(id); break;
+    case H5I_GROUP: H5Gclose(id); break;
+    case H5I_DATASET: H5Dclose(id); break;
+    case H5I_DATASPACE: H5Sclose(id); break;
+    case H5I_DATATYPE: H5Tclose(id); break;
+    case H5I_ATTR: H5Aclose(id); break;
+    case H5I_GENPROP_LST: H5Pclose(id); break;
+    default: break;
+    }
+    id = -1;
+  }
+  operator hid_t() const { return id; }
+};
+
+void check(herr_t e, const std::string &what)
+{
+  if (e < 0) throw std::runtime_error("HDF5: cannot " + what);
+}
+
+Hid make_group(hid_t parent, const std::string &name)
+{
+  return Hid(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+             "create group " + name);
+}
+
+// A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
+void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n, hsize_t cols = 0)
+{
+  hsize_t dims[2] = {n, cols};
+  Hid space(H5Screate_simple(cols ? 2 : 1, dims, nullptr), "create dataspace");
+  Hid ds(H5Dcreate2(g, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+         std::string("create dataset ") + name);
+  if (n > 0 && data)
+    check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
+}
+void write_ds(hid_t g, const char *name, const std::vector<double> &v, hsize_t cols = 0)
+{
+  write_ds(g, name, H5T_NATIVE_DOUBLE, v.data(), cols ? v.size() / cols : v.size(), cols);
+}
+
+void write_attr(hid_t obj, const char *name, hid_t type, const void *data, hsize_t n)
+{
+  Hid space(n == 1 ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &n, nullptr), "create dataspace");
+  Hid a(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT),
+        std::string("create attribute ") + name);
+  check(H5Awrite(a, type, data), std::string("write attribute ") + name);
+}
+void write_attr(hid_t obj, const char *name, double v) { write_attr(obj, name, H5T_NATIVE_DOUBLE, &v, 1); }
+void write_attr_i(hid_t obj, const char *name, std::int64_t v)
+{
+  write_attr(obj, name, H5T_NATIVE_INT64, &v, 1);
+}
+void write_attr(hid_t obj, const char *name, const std::string &s)
+{
+  Hid t(H5Tcopy(H5T_C_S1), "copy string type");
+  check(H5Tset_size(t, std::max<size_t>(1, s.size())), "set string size");
+  check(H5Tset_strpad(t, H5T_STR_NULLPAD), "set string padding");
+  Hid space(H5Screate(H5S_SCALAR), "create dataspace");
+  Hid a(H5Acreate2(obj, name, t, space, H5P_DEFAULT, H5P_DEFAULT),
+        std::string("create attribute ") + name);
+  std::string buf = s.empty() ? std::string(1, '\0') : s;
+  check(H5Awrite(a, t, buf.data()), std::string("write attribute ") + name);
+}
+
+bool has_attr(hid_t obj, const char *name) { return H5Aexists(obj, name) > 0; }
+bool has_link(hid_t g, const char *name) { return H5Lexists(g, name, H5P_DEFAULT) > 0; }
+
+std::vector<double> read_attr_d(hid_t obj, const char *name)
+{
+  Hid a(H5Aopen(obj, name, H5P_DEFAULT), std::string("open attribute ") + name);
+  Hid space(H5Aget_space(a), "get attribute space");
+  hssize_t n = H5Sget_simple_extent_npoints(space);
+  std::vector<double> v((size_t)std::max<hssize_t>(n, 0));
+  if (n > 0) check(H5Aread(a, H5T_NATIVE_DOUBLE, v.data()), std::string("read attribute ") + name);
+  return v;
+}
+double read_attr1(hid_t obj, const char *name, double dflt)
+{
+  if (!has_attr(obj, name)) return dflt;
+  std::vector<double> v = read_attr_d(obj, name);
+  return v.empty() ? dflt : v[0];
+}
+
+// Reads a whole dataset as `memtype`; checks the element count is n * (cols ? cols : 1).
+template <class T>
+std::vector<T> read_ds(hid_t g, const char *name, hid_t memtype, hsize_t n, hsize_t cols = 0)
+{
+  Hid ds(H5Dopen2(g, name, H5P_DEFAULT), std::string("open dataset ") + name);
+  Hid space(H5Dget_space(ds), "get dataspace");
+  const hssize_t np = H5Sget_simple_extent_npoints(space);
+  const hsize_t want = n * (cols ? cols : 1);
+  if (np < 0 || (hsize_t)np != want)
+    throw std::runtime_error(std::string("dataset ") + name + " has " + std::to_string(np) +
+                             " values, expected " + std::to_string(want));
+  std::vector<T> v(want);
+  if (want > 0) check(H5Dread(ds, memtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()),
+                      std::string("read ") + name);
+  return v;
+}
+std::vector<double> read_dsd(hid_t g, const char *name, hsize_t n, hsize_t cols = 0)
+{
+  return read_ds<double>(g, name, H5T_NATIVE_DOUBLE, n, cols);
+}
+hsize_t ds_rows(hid_t g, const char *name)
+{
+  Hid ds(H5Dopen2(g, name, H5P_DEFAULT), std::string("open dataset ") + name);
+  Hid space(H5Dget_space(ds), "get dataspace");
+  hsize_t dims[4] = {0, 0, 0, 0};
+  const int nd = H5Sget_simple_extent_ndims(space);
+  if (nd < 0 || nd > 4) throw std::runtime_error(std::string("bad rank of dataset ") + name);
+  if (nd == 0) return 1;
+  H5Sget_simple_extent_dims(space, dims, nullptr);
+  return dims[0];
+}
+
+// Names of the snapshot groups, ascending (zero-padded, so name order = write order).
+std::vector<std::string> snapshot_names(hid_t file)
+{
+  std::vector<std::string> names;
+  if (!has_link(file, "snapshots")) return names;
+  Hid g(H5Gopen2(file, "snapshots", H5P_DEFAULT), "open /snapshots");
+  H5G_info_t gi;
+  check(H5Gget_info(g, &gi), "get info of /snapshots");
+  for (hsize_t k = 0; k < gi.nlinks; ++k) {
+    const ssize_t len = H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, nullptr, 0, H5P_DEFAULT);
+    if (len < 0) throw std::runtime_error("HDF5: cannot list /snapshots");
+    std::string nm((size_t)len + 1, '\0');
+    H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, &nm[0], nm.size(), H5P_DEFAULT);
+    nm.resize((size_t)len);
+    names.push_back(nm);
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+Hid open_file(const std::string &path, unsigned flags)
+{
+  hid_t f = -1;
+  H5E_BEGIN_TRY { f = H5Fopen(path.c_str(), flags, H5P_DEFAULT); }
+  H5E_END_TRY;
+  if (f < 0) throw std::runtime_error("cannot open HDF5 file " + path);
+  return Hid(f);
+}
+
+// ---- MPI helpers --------------------------------------------------------------------
+
+template <class T>
+PetscErrorCode gatherv(const std::vector<T> &local, MPI_Datatype type, MPI_Comm comm, int rank,
+                       std::vector<T> *all)
+{
+  PetscMPIInt size;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  int n = (int)local.size();
+  std::vector<int> counts(rank == 0 ? size : 0), displs(rank == 0 ? size : 0);
+  PetscCallMPI(MPI_Gather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm));
+  if (rank == 0) {
+    long long total = 0;
+    for (int r = 0; r < size; ++r) {
+      displs[r] = (int)total;
+      total += counts[r];
+    }
+    PetscCheck(total < (long long)1 << 31, comm, PETSC_ERR_SUP, "snapshot too large to gather");
+    all->resize((size_t)total);
+  }
+  PetscCallMPI(MPI_Gatherv(local.data(), n, type, rank == 0 ? all->data() : nullptr,
+                           counts.data(), displs.data(), type, 0, comm));
+  PetscFunctionReturn(0);
+}
+
+// Broadcasts rank 0's error text; every rank returns an error when it is not empty.
+PetscErrorCode bcast_error(const std::string &err, MPI_Comm comm, int rank)
+{
+  PetscFunctionBeginUser;
+  int len = (int)err.size();
+  PetscCallMPI(MPI_Bcast(&len, 1, MPI_INT, 0, comm));
+  if (len > 0) {
+    SETERRQ(comm, PETSC_ERR_FILE_UNEXPECTED, "%s", rank == 0 ? err.c_str() : "I/O error on rank 0");
+  }
+  PetscFunctionReturn(0);
+}
+
+std::string basename_of(const std::string &path)
+{
+  const size_t s = path.find_last_of('/');
+  return s == std::string::npos ? path : path.substr(s + 1);
+}
+
+// Per-particle record gathered to rank 0.
+enum PF { P_ID, P_X, P_Y, P_VX, P_VY, P_W, P_TH, P_R, P_M, P_I, P_IM, P_II, P_N };
+// Per-contact record (the key travels separately as uint64).
+enum CF { C_WALL, C_AX, C_AY, C_BX, C_BY, C_NX, C_NY, C_RN, C_RT, C_GAP, C_TR, C_N };
+
+void pack_contacts(const Scene &s, const ContactList &l, bool wall, std::vector<double> &rec,
+                   std::vector<std::uint64_t> &keys)
+{
+  const Particles &p = s.p;
+  for (PetscInt a = 0; a < l.n_owned; ++a) {
+    const ContactRow &row = l.row[a];
+    const PetscInt i = row.i;
+    double bx, by;
+    std::uint64_t key;
+    if (wall) {
+      const Wall &wl = s.walls[row.j];
+      if (wl.axis == 1) { bx = p.x[i]; by = wl.pos; }
+      else { bx = wl.pos; by = p.y[i]; }
+      key = (PetscInt)l.key.size() > a ? l.key[a] : wall_contact_key(p.gid[i], row.j);
+    } else {
+      const PetscInt j = row.j;
+      bx = p.x[i] + s.box.dx(p.x[j], p.x[i]);
+      by = p.y[j];
+      key = (PetscInt)l.key.size() > a ? l.key[a] : contact_key(p.gid[i], p.gid[j]);
+    }
+    const double gap = (PetscInt)l.gap.size() > a ? l.gap[a] : row.bias * s.dt;
+    const double tr = (PetscInt)l.tr.size() > a ? l.tr[a] : 0.0;
+    const double r[C_N] = {wall ? (double)row.j : -1.0, p.x[i], p.y[i], bx, by, row.nx, row.ny,
+                           row.rn, row.rt, gap, tr};
+    rec.insert(rec.end(), r, r + C_N);
+    keys.push_back(key);
+  }
+}
+
+template <class Less>
+std::vector<size_t> sorted_order(size_t n, Less less)
+{
+  std::vector<size_t> o(n);
+  std::iota(o.begin(), o.end(), 0);
+  std::stable_sort(o.begin(), o.end(), less);
+  return o;
+}
+
+// Rank 0: writes one snapshot group from the gathered records.
+void write_group(hid_t file, const std::string &gname, const Scene &s, const std::vector<double> &prec,
+                 const std::vector<double> &crec, const std::vector<std::uint64_t> &ckey)
+{
+  const size_t n = prec.size() / P_N, m = ckey.size(), nw = s.walls.size();
+  Hid g = make_group(file, gname);
+  write_attr(g, "time", s.time);
+  write_attr_i(g, "step", s.step);
+  write_attr(g, "dt", s.dt);
+  write_attr_i(g, "n_particles", (std::int64_t)n);
+  write_attr_i(g, "n_contacts", (std::int64_t)m);
+  write_attr_i(g, "n_walls", (std::int64_t)nw);
+  const double box[4] = {s.box.xlo, s.box.xhi, s.box.ylo, s.box.yhi};
+  write_attr(g, "box", H5T_NATIVE_DOUBLE, box, 4);
+  write_attr_i(g, "periodic_x", s.box.periodic_x ? 1 : 0);
+  const double grav[2] = {s.gx, s.gy};
+  write_attr(g, "gravity", H5T_NATIVE_DOUBLE, grav, 2);
+  write_attr(g, "scene", s.name);
+
+  // particles, by global id
+  {
+    const std::vector<size_t> o =
+        sorted_order(n, [&](size_t a, size_t b) { return prec[a * P_N + P_ID] < prec[b * P_N + P_ID]; });
+    std::vector<std::int64_t> id(n);
+    std::vector<double> x(3 * n), v(3 * n), w(n), th(n), r(n), mass(n), I(n), im(n), ii(n);
+    for (size_t k = 0; k < n; ++k) {
+      const double *q = &prec[o[k] * P_N];
+      id[k] = (std::int64_t)q[P_ID];
+      x[3 * k] = q[P_X]; x[3 * k + 1] = q[P_Y]; x[3 * k + 2] = 0;
+      v[3 * k] = q[P_VX]; v[3 * k + 1] = q[P_VY]; v[3 * k + 2] = 0;
+      w[k] = q[P_W]; th[k] = q[P_TH]; r[k] = q[P_R]; mass[k] = q[P_M]; I[k] = q[P_I];
+      im[k] = q[P_IM]; ii[k] = q[P_II];
+    }
+    Hid pg = make_group(g, "particles");
+    write_ds(pg, "id", H5T_NATIVE_INT64, id.data(), n);
+    write_ds(pg, "x", x, 3);
+    write_ds(pg, "v", v, 3);
+    write_ds(pg, "omega", w);
+    write_ds(pg, "theta", th);
+    write_ds(pg, "radius", r);
+    write_ds(pg, "mass", mass);
+    write_ds(pg, "inertia", I);
+    write_ds(pg, "inv_mass", im);
+    write_ds(pg, "inv_inertia", ii);
+    std::vector<std::int32_t> vertex(n);  // the Polyvertex connectivity (XDMF needs it for cells)
+    std::iota(vertex.begin(), vertex.end(), 0);
+    write_ds(pg, "vertex", H5T_NATIVE_INT32, vertex.data(), n);
+  }
+
+  // contacts, by key
+  std::vector<double> wall_force(2 * nw, 0.0);
+  {
+    const std::vector<size_t> o = sorted_order(m, [&](size_t a, size_t b) { return ckey[a] < ckey[b]; });
+    const double inv_dt = s.dt > 0 ? 1.0 / s.dt : 0.0;
+    std::vector<std::uint64_t> key(m);
+    std::vector<std::int32_t> wall(m), conn(2 * m);
+    std::vector<double> pts(6 * m), nrm(3 * m), rn(m), rt(m), fn(m), f(3 * m), gap(m), tr(m);
+    for (size_t k = 0; k < m; ++k) {
+      const double *q = &crec[o[k] * C_N];
+      key[k] = ckey[o[k]];
+      wall[k] = (std::int32_t)q[C_WALL];
+      conn[2 * k] = (std::int32_t)(2 * k);
+      conn[2 * k + 1] = (std::int32_t)(2 * k + 1);
+      pts[6 * k] = q[C_AX]; pts[6 * k + 1] = q[C_AY]; pts[6 * k + 2] = 0;
+      pts[6 * k + 3] = q[C_BX]; pts[6 * k + 4] = q[C_BY]; pts[6 * k + 5] = 0;
+      const double nx = q[C_NX], ny = q[C_NY];
+      nrm[3 * k] = nx; nrm[3 * k + 1] = ny; nrm[3 * k + 2] = 0;
+      rn[k] = q[C_RN]; rt[k] = q[C_RT];
+      fn[k] = rn[k] * inv_dt;
+      const double fx = (rn[k] * nx - rt[k] * ny) * inv_dt, fy = (rn[k] * ny + rt[k] * nx) * inv_dt;
+      f[3 * k] = fx; f[3 * k + 1] = fy; f[3 * k + 2] = 0;
+      gap[k] = q[C_GAP]; tr[k] = q[C_TR];
+      if (wall[k] >= 0 && (size_t)wall[k] < nw) {
+        wall_force[2 * wall[k]] += fx;
+        wall_force[2 * wall[k] + 1] += fy;
+      }
+    }
+    Hid cg = make_group(g, "contacts");
+    write_ds(cg, "key", H5T_NATIVE_UINT64, key.data(), m);
+    write_ds(cg, "wall", H5T_NATIVE_INT32, wall.data(), m);
+    write_ds(cg, "points", pts, 3);
+    write_ds(cg, "connectivity", H5T_NATIVE_INT32, conn.data(), m, 2);
+    write_ds(cg, "normal", nrm, 3);
+    write_ds(cg, "rn", rn);
+    write_ds(cg, "rt", rt);
+    write_ds(cg, "fn", fn);
+    write_ds(cg, "force", f, 3);
+    write_ds(cg, "gap", gap);
+    write_ds(cg, "tr", tr);
+  }
+
+  // walls
+  {
+    std::vector<double> pos(nw), vn(nw), vt(nw), mass(nw), force(nw), mu(nw), lo(nw), hi(nw);
+    std::vector<std::int32_t> axis(nw), side(nw);
+    size_t len = 1;
+    for (const Wall &wl : s.walls) len = std::max(len, wl.name.size() + 1);
+    std::vector<char> names(nw * len, '\0');
+    for (size_t k = 0; k < nw; ++k) {
+      const Wall &wl = s.walls[k];
+      pos[k] = wl.pos; vn[k] = wl.v_normal; vt[k] = wl.v_tangent; mass[k] = wl.mass;
+      force[k] = wl.force; mu[k] = wl.mu; lo[k] = wl.lo; hi[k] = wl.hi;
+      axis[k] = wl.axis; side[k] = wl.side;
+      std::memcpy(&names[k * len], wl.name.data(), wl.name.size());
+    }
+    Hid wg = make_group(g, "walls");
+    write_ds(wg, "pos", pos);
+    write_ds(wg, "axis", H5T_NATIVE_INT32, axis.data(), nw);
+    write_ds(wg, "side", H5T_NATIVE_INT32, side.data(), nw);
+    write_ds(wg, "v_normal", vn);
+    write_ds(wg, "v_tangent", vt);
+    write_ds(wg, "mass", mass);
+    write_ds(wg, "force", force);
+    write_ds(wg, "mu", mu);
+    write_ds(wg, "lo", lo);
+    write_ds(wg, "hi", hi);
+    write_ds(wg, "contact_force", wall_force, 2);
+    Hid st(H5Tcopy(H5T_C_S1), "copy string type");
+    check(H5Tset_size(st, len), "set string size");
+    write_ds(wg, "name", st, names.data(), nw);
+  }
+}
+
+} // namespace
+
+// ---- SnapshotWriter -----------------------------------------------------------------
+
+SnapshotWriter::~SnapshotWriter() = default;
+
+// The HDF5 file is open only inside open() and write(): between snapshots it is closed,
+// so nothing is lost in a crash and other processes (plot_snapshot.py, ParaView) can read
+// it while the simulation runs (HDF5 locks a file that is open for writing).
+PetscErrorCode SnapshotWriter::open(const std::string &path_base, MPI_Comm comm, bool append)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(!open_, comm, PETSC_ERR_ORDER, "SnapshotWriter is already open (%s)", h5_path_.c_str());
+  comm_ = comm;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank_));
+  h5_path_ = path_base + ".h5";
+  xdmf_path_ = path_base + ".xdmf";
+  steps_.clear();
+  std::string err;
+  if (rank_ == 0) {
+    try {
+      hid_t f = -1;
+      if (append) {
+        H5E_BEGIN_TRY { f = H5Fopen(h5_path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT); }
+        H5E_END_TRY;
+      }
+      if (f >= 0) {
+        Hid file(f);
+        for (const std::string &name : snapshot_names(file)) {
+          Hid g(H5Gopen2(file, ("snapshots/" + name).c_str(), H5P_DEFAULT), "open snapshot " + name);
+          Entry e;
+          e.group = "/snapshots/" + name;
+          e.time = read_attr1(g, "time", 0);
+          e.step = (PetscInt)read_attr1(g, "step", 0);
+          e.n_particles = (PetscInt)read_attr1(g, "n_particles", 0);
+          e.n_contacts = (PetscInt)read_attr1(g, "n_contacts", 0);
+          steps_.push_back(e);
+        }
+      } else {
+        Hid file(H5Fcreate(h5_path_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+                 "create " + h5_path_);
+        write_attr(file, "format", std::string(kFormat));
+        write_attr(file, "git_rev", std::string(NSCD_GIT_REV));
+        Hid g = make_group(file, "snapshots");
+        g.reset();
+        check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + h5_path_);
+      }
+    } catch (const std::exception &e) {
+      err = e.what();
+    }
+  }
+  PetscCall(bcast_error(err, comm, rank_));
+  open_ = true;
+  // every rank knows how many snapshots there are
+  PetscInt count = (PetscInt)steps_.size();
+  PetscCallMPI(MPI_Bcast(&count, 1, MPIU_INT, 0, comm));
+  if (rank_ != 0) steps_.assign(count, Entry());
+  if (rank_ == 0) PetscCall(write_xdmf());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm comm)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(open_, comm, PETSC_ERR_ORDER, "SnapshotWriter::write before open");
+  const Particles &p = s.p;
+  std::vector<double> prec((size_t)p.n_native * P_N);
+  for (PetscInt i = 0; i < p.n_native; ++i) {
+    double *q = &prec[(size_t)i * P_N];
+    q[P_ID] = (double)p.gid[i];
+    q[P_X] = p.x[i]; q[P_Y] = p.y[i]; q[P_VX] = p.vx[i]; q[P_VY] = p.vy[i]; q[P_W] = p.w[i];
+    q[P_TH] = p.theta[i]; q[P_R] = p.r[i]; q[P_M] = p.m[i]; q[P_I] = p.I[i];
+    q[P_IM] = p.inv_m[i]; q[P_II] = p.inv_I[i];
+  }
+  for (PetscInt a = 0; a < c.pw.n_owned; ++a)
+    PetscCheck(c.pw.row[a].j >= 0 && c.pw.row[a].j < (PetscInt)s.walls.size(), PETSC_COMM_SELF,
+               PETSC_ERR_ARG_OUTOFRANGE, "wall contact %d names wall %d of %d", (int)a, (int)c.pw.row[a].j,
+               (int)s.walls.size());
+  PetscCheck((PetscInt)c.pp.row.size() >= c.pp.n_owned && (PetscInt)c.pw.row.size() >= c.pw.n_owned,
+             PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "contact list with fewer rows than n_owned");
+  std::vector<double> crec;
+  std::vector<std::uint64_t> ckey;
+  crec.reserve((size_t)(c.pp.n_owned + c.pw.n_owned) * C_N);
+  pack_contacts(s, c.pp, false, crec, ckey);
+  pack_contacts(s, c.pw, true, crec, ckey);
+
+  std::vector<double> pall, call;
+  std::vector<std::uint64_t> kall;
+  PetscCall(gatherv(prec, MPI_DOUBLE, comm, rank_, &pall));
+  PetscCall(gatherv(crec, MPI_DOUBLE, comm, rank_, &call));
+  PetscCall(gatherv(ckey, MPI_UINT64_T, comm, rank_, &kall));
+
+  Entry e;
+  char name[32];
+  std::snprintf(name, sizeof name, "%06d", (int)steps_.size());
+  e.group = std::string("/snapshots/") + name;
+  e.time = s.time;
+  e.step = s.step;
+  e.n_particles = (PetscInt)(pall.size() / P_N);
+  e.n_contacts = (PetscInt)kall.size();
+  std::string err;
+  if (rank_ == 0) {
+    try {
+      Hid file = open_file(h5_path_, H5F_ACC_RDWR);
+      write_group(file, e.group, s, pall, call, kall);
+      check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + h5_path_);
+      const hid_t id = file.id;
+      file.id = -1;
+      check(H5Fclose(id), "close " + h5_path_);
+    } catch (const std::exception &ex) {
+      err = ex.what();
+    }
+  }
+  PetscCall(bcast_error(err, comm, rank_));
+  PetscInt counts[2] = {e.n_particles, e.n_contacts};
+  PetscCallMPI(MPI_Bcast(counts, 2, MPIU_INT, 0, comm));
+  e.n_particles = counts[0];
+  e.n_contacts = counts[1];
+  steps_.push_back(e);
+  if (rank_ == 0) PetscCall(write_xdmf());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SnapshotWriter::close()
+{
+  PetscFunctionBeginUser;
+  open_ = false;
+  PetscFunctionReturn(0);
+}
+
+// The XDMF index of every snapshot so far, written to a temporary file and renamed so a
+// reader never sees a half-written file.
+PetscErrorCode SnapshotWriter::write_xdmf() const
+{
+  PetscFunctionBeginUser;
+  const std::string tmp = xdmf_path_ + ".tmp", h5 = basename_of(h5_path_);
+  std::FILE *f = std::fopen(tmp.c_str(), "w");
+  PetscCheck(f, PETSC_COMM_SELF, PETSC_ERR_FILE_OPEN, "cannot open %s", tmp.c_str());
+  std::fprintf(f, "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n"
+                  "<Xdmf Version=\"3.0\">\n <Domain>\n"
+                  "  <Grid Name=\"nscd\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
+  auto item = [&](const char *indent, const std::string &dims, const char *type, int prec,
+                  const std::string &path) {
+    std::fprintf(f, "%s<DataItem Dimensions=\"%s\" NumberType=\"%s\" Precision=\"%d\" Format=\"HDF\">%s:%s</DataItem>\n",
+                 indent, dims.c_str(), type, prec, h5.c_str(), path.c_str());
+  };
+  const char *I6 = "      ";
+  for (const Entry &e : steps_) {
+    const std::string n = std::to_string(e.n_particles), m = std::to_string(e.n_contacts),
+                      m2 = std::to_string(2 * e.n_contacts);
+    std::fprintf(f, "   <Grid Name=\"step%lld\" GridType=\"Collection\" CollectionType=\"Spatial\">\n"
+                    "    <Time Value=\"%.17g\"/>\n", (long long)e.step, e.time);
+    if (e.n_particles > 0) {
+      const std::string pg = e.group + "/particles/";
+      std::fprintf(f, "    <Grid Name=\"particles\" GridType=\"Uniform\">\n"
+                      "     <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"%s\" NodesPerElement=\"1\">\n",
+                   n.c_str());
+      item(I6, n, "Int", 4, pg + "vertex");
+      std::fprintf(f, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
+      item(I6, n + " 3", "Float", 8, pg + "x");
+      std::fprintf(f, "     </Geometry>\n");
+      const struct { const char *name, *atype, *ds, *ntype; int prec; bool vec; } att[] = {
+          {"radius", "Scalar", "radius", "Float", 8, false},
+          {"velocity", "Vector", "v", "Float", 8, true},
+          {"omega", "Scalar", "omega", "Float", 8, false},
+          {"theta", "Scalar", "theta", "Float", 8, false},
+          {"id", "Scalar", "id", "Int", 8, false}};
+      for (const auto &a : att) {
+        std::fprintf(f, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Node\">\n", a.name, a.atype);
+        item(I6, a.vec ? n + " 3" : n, a.ntype, a.prec, pg + a.ds);
+        std::fprintf(f, "     </Attribute>\n");
+      }
+      std::fprintf(f, "    </Grid>\n");
+    }
+    if (e.n_contacts > 0) {
+      const std::string cg = e.group + "/contacts/";
+      std::fprintf(f, "    <Grid Name=\"contacts\" GridType=\"Uniform\">\n"
+                      "     <Topology TopologyType=\"Polyline\" NumberOfElements=\"%s\" NodesPerElement=\"2\">\n",
+                   m.c_str());
+      item(I6, m + " 2", "Int", 4, cg + "connectivity");
+      std::fprintf(f, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
+      item(I6, m2 + " 3", "Float", 8, cg + "points");
+      std::fprintf(f, "     </Geometry>\n");
+      const struct { const char *name, *atype, *ds, *ntype; int prec; bool vec; } att[] = {
+          {"fn", "Scalar", "fn", "Float", 8, false},
+          {"force", "Vector", "force", "Float", 8, true},
+          {"gap", "Scalar", "gap", "Float", 8, false},
+          {"wall", "Scalar", "wall", "Int", 4, false}};
+      for (const auto &a : att) {
+        std::fprintf(f, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Cell\">\n", a.name, a.atype);
+        item(I6, a.vec ? m + " 3" : m, a.ntype, a.prec, cg + a.ds);
+        std::fprintf(f, "     </Attribute>\n");
+      }
+      std::fprintf(f, "    </Grid>\n");
+    }
+    std::fprintf(f, "   </Grid>\n");
+  }
+  std::fprintf(f, "  </Grid>\n </Domain>\n</Xdmf>\n");
+  const bool ok = std::fflush(f) == 0;
+  std::fclose(f);
+  PetscCheck(ok, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", tmp.c_str());
+  PetscCheck(std::rename(tmp.c_str(), xdmf_path_.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE,
+             "cannot rename %s to %s", tmp.c_str(), xdmf_path_.c_str());
+  PetscFunctionReturn(0);
+}
+
+// ---- restart ------------------------------------------------------------------------
+
+bool WarmStart::find(std::uint64_t k, double *rn_out, double *rt_out) const
+{
+  auto it = std::lower_bound(key.begin(), key.end(), k);
+  if (it == key.end() || *it != k) return false;
+  const size_t a = (size_t)(it - key.begin());
+  if (rn_out) *rn_out = rn[a];
+  if (rt_out) *rt_out = rt[a];
+  return true;
+}
+
+PetscErrorCode apply_warm_start(const WarmStart &warm, Contacts &c, PetscInt *found)
+{
+  PetscFunctionBeginUser;
+  PetscInt nf = 0;
+  for (ContactList *l : {&c.pp, &c.pw}) {
+    PetscCheck((PetscInt)l->key.size() >= l->size(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ,
+               "contact list has %d rows but %d keys", (int)l->size(), (int)l->key.size());
+    for (PetscInt a = 0; a < l->size(); ++a) {
+      ContactRow &row = l->row[a];
+      if (warm.find(l->key[a], &row.rn, &row.rt)) ++nf;
+      else row.rn = row.rt = 0;
+    }
+  }
+  if (found) *found = nf;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode snapshot_count(const std::string &path, MPI_Comm comm, PetscInt *count)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  std::string err;
+  PetscInt n = 0;
+  if (rank == 0) {
+    try {
+      Hid file = open_file(path, H5F_ACC_RDONLY);
+      n = (PetscInt)snapshot_names(file).size();
+    } catch (const std::exception &e) {
+      err = e.what();
+    }
+  }
+  PetscCall(bcast_error(err, comm, rank));
+  PetscCallMPI(MPI_Bcast(&n, 1, MPIU_INT, 0, comm));
+  *count = n;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &scene, MPI_Comm comm,
+                             WarmStart *warm, SnapshotInfo *info)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  enum { W_AXIS, W_SIDE, W_POS, W_VN, W_VT, W_MASS, W_F, W_MU, W_LO, W_HI, W_N };
+  // header: time, dt, box[4], gx, gy, step, index, count, n, m, nw, periodic
+  double hdr[15] = {0};
+  std::vector<double> wrec;
+  std::string wnames;  // names separated by '\0'
+  std::vector<std::uint64_t> wkey;
+  std::vector<double> wr;  // rn, rt interleaved
+  std::string err;
+  Particles &p = scene.p;
+  p.clear();
+  if (rank == 0) {
+    try {
+      Hid file = open_file(path, H5F_ACC_RDONLY);
+      const std::vector<std::string> names = snapshot_names(file);
+      const PetscInt count = (PetscInt)names.size();
+      const PetscInt idx = index < 0 ? count + index : index;
+      if (idx < 0 || idx >= count)
+        throw std::runtime_error("snapshot index " + std::to_string(index) + " out of range: " + path +
+                                 " has " + std::to_string(count) + " snapshots");
+      Hid g(H5Gopen2(file, ("snapshots/" + names[idx]).c_str(), H5P_DEFAULT), "open snapshot " + names[idx]);
+      hdr[0] = read_attr1(g, "time", 0);
+      hdr[1] = read_attr1(g, "dt", scene.dt);
+      const double box0[4] = {scene.box.xlo, scene.box.xhi, scene.box.ylo, scene.box.yhi};
+      std::vector<double> box = has_attr(g, "box") ? read_attr_d(g, "box") : std::vector<double>(box0, box0 + 4);
+      if (box.size() != 4) throw std::runtime_error("attribute box must have 4 values");
+      std::copy(box.begin(), box.end(), hdr + 2);
+      std::vector<double> grav = has_attr(g, "gravity") ? read_attr_d(g, "gravity")
+                                                          : std::vector<double>{scene.gx, scene.gy};
+      if (grav.size() != 2) throw std::runtime_error("attribute gravity must have 2 values");
+      hdr[6] = grav[0]; hdr[7] = grav[1];
+      hdr[8] = read_attr1(g, "step", 0);
+      hdr[9] = (double)idx;
+      hdr[10] = (double)count;
+      hdr[14] = read_attr1(g, "periodic_x", scene.box.periodic_x ? 1 : 0);
+
+      // particles
+      Hid pg(H5Gopen2(g, "particles", H5P_DEFAULT), "open particles");
+      const hsize_t n = ds_rows(pg, "id");
+      std::vector<std::int64_t> id = read_ds<std::int64_t>(pg, "id", H5T_NATIVE_INT64, n);
+      std::vector<double> x = read_dsd(pg, "x", n, 3), v = read_dsd(pg, "v", n, 3),
+                          w = read_dsd(pg, "omega", n), th = read_dsd(pg, "theta", n),
+                          r = read_dsd(pg, "radius", n), m = read_dsd(pg, "mass", n);
+      auto opt = [&](const char *nm) { return has_link(pg, nm) ? read_dsd(pg, nm, n) : std::vector<double>(); };
+      std::vector<double> I = opt("inertia"), im = opt("inv_mass"), ii = opt("inv_inertia");
+      const std::vector<size_t> o = sorted_order(n, [&](size_t a, size_t b) { return id[a] < id[b]; });
+      p.resize((PetscInt)n);
+      for (size_t k = 0; k < n; ++k) {
+        const size_t s = o[k];
+        p.gid[k] = (PetscInt)id[s];
+        p.x[k] = x[3 * s]; p.y[k] = x[3 * s + 1];
+        p.vx[k] = v[3 * s]; p.vy[k] = v[3 * s + 1];
+        p.w[k] = w[s]; p.theta[k] = th[s]; p.r[k] = r[s]; p.m[k] = m[s];
+        p.I[k] = I.empty() ? 0.5 * m[s] * r[s] * r[s] : I[s];
+        p.inv_m[k] = im.empty() ? (m[s] > 0 && std::isfinite(m[s]) ? 1.0 / m[s] : 0.0) : im[s];
+        p.inv_I[k] = ii.empty() ? (p.I[k] > 0 && std::isfinite(p.I[k]) ? 1.0 / p.I[k] : 0.0) : ii[s];
+      }
+      p.n_native = (PetscInt)n;
+      hdr[11] = (double)n;
+
+      // walls
+      if (has_link(g, "walls")) {
+        Hid wg(H5Gopen2(g, "walls", H5P_DEFAULT), "open walls");
+        const hsize_t nw = ds_rows(wg, "pos");
+        std::vector<std::int32_t> axis = read_ds<std::int32_t>(wg, "axis", H5T_NATIVE_INT32, nw);
+        std::vector<std::int32_t> side = has_link(wg, "side")
+                                             ? read_ds<std::int32_t>(wg, "side", H5T_NATIVE_INT32, nw)
+                                             : std::vector<std::int32_t>(nw, 1);
+        auto optw = [&](const char *nm, double d) {
+          return has_link(wg, nm) ? read_dsd(wg, nm, nw) : std::vector<double>(nw, d);
+        };
+        std::vector<double> pos = read_dsd(wg, "pos", nw), vn = optw("v_normal", 0), vt = optw("v_tangent", 0),
+                            mass = optw("mass", kInf), f = optw("force", 0), mu = optw("mu", scene.mat.mu_w),
+                            lo = optw("lo", -kInf), hi = optw("hi", kInf);
+        std::vector<std::string> wn(nw);
+        if (has_link(wg, "name") && nw > 0) {
+          Hid ds(H5Dopen2(wg, "name", H5P_DEFAULT), "open walls/name");
+          Hid ft(H5Dget_type(ds), "get type of walls/name");
+          const size_t len = H5Tget_size(ft);
+          Hid mt(H5Tcopy(H5T_C_S1), "copy string type");
+          check(H5Tset_size(mt, len), "set string size");
+          std::vector<char> buf(nw * len + 1, '\0');
+          check(H5Dread(ds, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()), "read walls/name");
+          for (size_t k = 0; k < nw; ++k) wn[k] = std::string(&buf[k * len], strnlen(&buf[k * len], len));
+        }
+        for (size_t k = 0; k < nw; ++k) {
+          const double rec[W_N] = {(double)axis[k], (double)side[k], pos[k], vn[k], vt[k],
+                                   mass[k], f[k], mu[k], lo[k], hi[k]};
+          wrec.insert(wrec.end(), rec, rec + W_N);
+          wnames += wn[k];
+          wnames.push_back('\0');
+        }
+        hdr[13] = (double)nw;
+      }
+
+      // contact impulses
+      if (has_link(g, "contacts")) {
+        Hid cg(H5Gopen2(g, "contacts", H5P_DEFAULT), "open contacts");
+        const hsize_t m = ds_rows(cg, "key");
+        std::vector<std::uint64_t> key = read_ds<std::uint64_t>(cg, "key", H5T_NATIVE_UINT64, m);
+        std::vector<double> rn = read_dsd(cg, "rn", m), rt = read_dsd(cg, "rt", m);
+        const std::vector<size_t> o = sorted_order(m, [&](size_t a, size_t b) { return key[a] < key[b]; });
+        wkey.resize(m);
+        wr.resize(2 * m);
+        for (size_t k = 0; k < m; ++k) {
+          wkey[k] = key[o[k]];
+          wr[2 * k] = rn[o[k]];
+          wr[2 * k + 1] = rt[o[k]];
+        }
+        hdr[12] = (double)m;
+      }
+    } catch (const std::exception &e) {
+      err = e.what();
+      p.clear();
+    }
+  }
+  PetscCall(bcast_error(err, comm, rank));
+  PetscCallMPI(MPI_Bcast(hdr, 15, MPI_DOUBLE, 0, comm));
+  const PetscInt nw = (PetscInt)hdr[13];
+  wrec.resize((size_t)nw * W_N);
+  PetscCallMPI(MPI_Bcast(wrec.data(), (int)wrec.size(), MPI_DOUBLE, 0, comm));
+  int nlen = (int)wnames.size();
+  PetscCallMPI(MPI_Bcast(&nlen, 1, MPI_INT, 0, comm));
+  wnames.resize((size_t)nlen);
+  PetscCallMPI(MPI_Bcast(&wnames[0], nlen, MPI_CHAR, 0, comm));
+
+  scene.time = hdr[0];
+  scene.dt = hdr[1];
+  scene.box.xlo = hdr[2]; scene.box.xhi = hdr[3]; scene.box.ylo = hdr[4]; scene.box.yhi = hdr[5];
+  scene.box.periodic_x = hdr[14] != 0;
+  scene.gx = hdr[6];
+  scene.gy = hdr[7];
+  scene.step = (PetscInt)hdr[8];
+  scene.n_global = (PetscInt)hdr[11];
+  scene.walls.assign((size_t)nw, Wall());
+  size_t at = 0;
+  for (PetscInt k = 0; k < nw; ++k) {
+    const double *q = &wrec[(size_t)k * W_N];
+    Wall &wl = scene.walls[k];
+    wl.axis = (int)q[W_AXIS]; wl.side = (int)q[W_SIDE]; wl.pos = q[W_POS];
+    wl.v_normal = q[W_VN]; wl.v_tangent = q[W_VT]; wl.mass = q[W_MASS]; wl.force = q[W_F];
+    wl.mu = q[W_MU]; wl.lo = q[W_LO]; wl.hi = q[W_HI];
+    const size_t end = wnames.find('\0', at);
+    wl.name = wnames.substr(at, end - at);
+    at = end + 1;
+  }
+  if (warm) {
+    const PetscInt m = (PetscInt)hdr[12];
+    wkey.resize((size_t)m);
+    wr.resize(2 * (size_t)m);
+    PetscCallMPI(MPI_Bcast(wkey.data(), (int)m, MPI_UINT64_T, 0, comm));
+    PetscCallMPI(MPI_Bcast(wr.data(), 2 * (int)m, MPI_DOUBLE, 0, comm));
+    warm->key = std::move(wkey);
+    warm->rn.resize((size_t)m);
+    warm->rt.resize((size_t)m);
+    for (PetscInt k = 0; k < m; ++k) {
+      warm->rn[k] = wr[2 * k];
+      warm->rt[k] = wr[2 * k + 1];
+    }
+  }
+  if (info) {
+    info->index = (PetscInt)hdr[9];
+    info->count = (PetscInt)hdr[10];
+    info->step = scene.step;
+    info->time = scene.time;
+    info->n_particles = (PetscInt)hdr[11];
+    info->n_contacts = (PetscInt)hdr[12];
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd
