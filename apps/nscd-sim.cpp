@@ -90,8 +90,10 @@ struct Averages {
     if ((int)vx.size() != p.size()) return;  // the sample height changed its stripe count
     for (int k = 0; k < p.size(); ++k) {
       vx[k] += p.vx[k];
-      syy[k] += p.sc[k].yy + p.sf[k].yy + p.sr[k].yy;
-      sxy[k] += p.sc[k].xy + p.sf[k].xy;
+      // Continuum stress (per sample area): sum_i S_ik sigma_i / (Lx dy).
+      const double a = p.area[k] / (p.width * p.h[k]);
+      syy[k] += a * (p.sc[k].yy + p.sf[k].yy + p.sr[k].yy);
+      sxy[k] += a * (p.sc[k].xy + p.sf[k].xy);
       nu_y[k] += p.nu[k];
     }
     for (int k = 0; k < fp.size(); ++k) fphi[k] += fp.count[k];

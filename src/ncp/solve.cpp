@@ -445,6 +445,11 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCall(PetscOptionsBool("-cd_monitor", "Print the convergence of every solve", "NcpSolve", o->monitor, &o->monitor, &set));
   PetscOptionsEnd();
   o->type = type;
+  {
+    NcpSolveFn fn = nullptr;
+    PetscCall(PetscFunctionListFind(NcpList, type, &fn));
+    PetscCheck(fn, PETSC_COMM_WORLD, PETSC_ERR_ARG_UNKNOWN_TYPE, "Unknown solver type -cd_solver_type %s (see -help for the list)", type);
+  }
   o->order = (SweepOrder)ord;
   o->convergence = (Convergence)conv;
   o->seed = (std::uint64_t)seed;

@@ -1,0 +1,103 @@
+// Scenes and whole-step physics on one rank: the static packing carries the confining
+// pressure (sigma_yy(y)/P = 1 in the bulk, thesis 9.5.4 / Fig. 9.11) with small
+// penetration; every registered scene runs a few steps with finite, bounded results.
+#include "nscd/measure.hpp"
+#include "nscd/scenes.hpp"
+#include "nscd/sim.hpp"
+#include "nscd_test.hpp"
+
+#include <cmath>
+
+using namespace nscd;
+
+TEST(Packing, CarriesConfiningPressure)
+{
+  SceneParams sp;
+  sp.name = "packing";
+  sp.n = 240;
+  sp.mu = 0.5;
+  sp.dt = 0.02;
+  Simulation sim;
+  ASSERT_EQ(SceneBuild(sp, &sim.scene), 0);
+  // The compression leaves overlaps of ~1e-4 d, whose Signorini correction (u_n = -g/dt)
+  // would add impulses of the order of the static ones: relax with tight solves first,
+  // until the overlaps are gone and the packing is at rest.
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-6;
+  sim.solver.max_sweeps = 20000;
+  sim.solver.check_interval = 20;
+  ASSERT_EQ(sim.run(25), 0);
+  EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged);
+  EXPECT_LT(sim.last.max_penetration, 1e-3);
+  EXPECT_LE(sim.last.max_coulomb, 1e-12);
+  const Region reg = sample_region(sim.scene);
+  // Stripes of two diameters: with one diameter the area-weighting of per-particle stress
+  // (Eq. 5.2) alone fluctuates by ~2% stripe to stripe in a sample only 15 d wide.
+  const double dy = 4 * sim.scene.p.max_radius();
+  StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, dy);
+  int checked = 0;
+  double worst = 0;
+  for (int k = 0; k < prof.size(); ++k) {
+    if (prof.y[k] < reg.ylo + 2.5 || prof.y[k] > reg.yhi - 2.5) continue;  // bulk: 2.5 d from the walls
+    // Stripe stress per sample area: sigma_yy(y) = sum_i S_ik sigma_i,yy / (Lx dy).
+    const double syy = prof.area[k] * (prof.sc[k].yy + prof.sf[k].yy + prof.sr[k].yy) / (prof.width * prof.h[k]);
+    worst = std::max(worst, std::abs(syy / sp.pressure - 1));
+    ++checked;
+  }
+  EXPECT_GE(checked, 4);
+  EXPECT_LT(worst, 0.02) << "worst stripe deviation of sigma_yy/P";
+  StressParts g = bulk_stress(prof, reg.ylo + 2.5, reg.yhi - 2.5);
+  EXPECT_NEAR(g.total().yy / sp.pressure, 1.0, 0.01);
+  // At rest: the solved velocities are tiny.
+  EXPECT_LT(sim.kinetic_energy() / sp.n, 1e-8);
+}
+
+class EveryScene : public ::testing::TestWithParam<const char *> {};
+
+TEST_P(EveryScene, RunsAFewSteps)
+{
+  SceneParams sp;
+  sp.name = GetParam();
+  sp.n = 120;
+  sp.prep_steps = 300;
+  Simulation sim;
+  ASSERT_EQ(SceneBuild(sp, &sim.scene), 0);
+  sim.solver.max_sweeps = 300;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-4;
+  const PetscInt n0 = sim.scene.p.size();
+  ASSERT_EQ(sim.run(5), 0);
+  EXPECT_EQ(sim.scene.p.size(), n0);
+  EXPECT_EQ(sim.steps_done, 5);
+  EXPECT_NE(sim.last.solve.status, SolveStatus::Diverged);
+  EXPECT_TRUE(std::isfinite(sim.kinetic_energy()));
+  EXPECT_LT(sim.last.max_penetration, 0.05);
+  for (PetscInt k = 0; k < sim.scene.p.size(); ++k) ASSERT_TRUE(std::isfinite(sim.scene.p.x[k] + sim.scene.p.y[k]));
+}
+
+INSTANTIATE_TEST_SUITE_P(Registry, EveryScene, ::testing::Values("chain", "lattice", "packing", "shear", "gas", "piston"));
+
+TEST(Scenes, BadParametersAreRejected)
+{
+  PetscPushErrorHandler(PetscReturnErrorHandler, nullptr);
+  Scene s;
+  SceneParams sp;
+  sp.name = "nosuchscene";
+  EXPECT_NE(SceneBuild(sp, &s), 0);
+  sp = SceneParams(); sp.name = "chain"; sp.n = -3;
+  EXPECT_NE(SceneBuild(sp, &s), 0);
+  sp = SceneParams(); sp.name = "chain"; sp.mu = -0.1;
+  EXPECT_NE(SceneBuild(sp, &s), 0);
+  sp = SceneParams(); sp.name = "chain"; sp.dt = 0;
+  EXPECT_NE(SceneBuild(sp, &s), 0);
+  sp = SceneParams(); sp.name = "packing"; sp.n = 3;  // narrower than 4 diameters
+  EXPECT_NE(SceneBuild(sp, &s), 0);
+  // Overlapping walls.
+  Scene w;
+  w.p.add_disk(0, 0, 0.5, 0.5, 1);
+  Wall b; b.axis = 1; b.side = +1; b.pos = 0; b.name = "bottom";
+  Wall t; t.axis = 1; t.side = -1; t.pos = 0.6; t.name = "top";
+  w.walls = {b, t};
+  EXPECT_NE(SceneValidate(w), 0);
+  PetscPopErrorHandler();
+}
