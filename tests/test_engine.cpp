@@ -188,6 +188,18 @@ TEST(Chain, ForcesEqualF)
       for (const ContactRow &r : L->row) worst = std::max(worst, std::abs(r.rn / sp.dt - sp.force) / sp.force);
     EXPECT_LT(worst, 1e-8) << "n=" << n;
     EXPECT_LT(sim.last.max_penetration, 1e-10);
+    // The contacts are the rows of a PETSc layout with block size 2.
+    PetscInt N, bs;
+    PetscLayoutGetSize(sim.problem.layout, &N);
+    PetscLayoutGetBlockSize(sim.problem.layout, &bs);
+    EXPECT_EQ(N, 2 * (n + 1));
+    EXPECT_EQ(bs, 2);
+    Vec R;
+    ASSERT_EQ(sim.problem.impulses(&R), 0);
+    PetscReal sum;
+    VecSum(R, &sum);
+    EXPECT_NEAR(sum / sp.dt, (n + 1) * sp.force, 1e-7 * (n + 1) * sp.force);
+    VecDestroy(&R);
   }
 }
 
@@ -248,4 +260,37 @@ TEST(Euler, FreeClusterConservesMomentum)
   // contact points; the impulses act at r_i n, so L changes by O(dt^2) per step.
   EXPECT_NEAR(p1[2], p0[2], 1e-6 * (1 + std::abs(p0[2])));
   EXPECT_LT(sim.kinetic_energy(), ke0);  // inelastic: energy is dissipated
+}
+
+TEST(Rolling, TorqueBoundedByMuRollTimesNormal)
+{
+  // A spinning disk resting on an immobile disk under gravity, frictionless sliding
+  // (mu = 0) so that only rolling friction (4.2.5) acts on the spin: the rolling torque
+  // saturates at mu_r Rn, Rn = m g dt (static), so the spin drops by mu_r m g dt / I per
+  // step until it stops; without rolling friction the spin is untouched.
+  for (double mur : {0.0, 0.01}) {
+    Scene s;
+    s.box = Box{-5, 5, -5, 5, false};
+    const PetscInt a = s.p.add_disk(0, 0, 0, 0.5, 1.0);
+    s.p.inv_m[a] = 0; s.p.inv_I[a] = 0;  // immobile support
+    const PetscInt b = s.p.add_disk(1, 0, 1.0, 0.5, 1.0, 0, 0, 2.0);
+    s.p.n_native = 2;
+    s.gy = -1.0;
+    s.dt = 0.01;
+    s.mat.mu_p = 0;
+    s.mat.mu_r = mur;
+    Simulation sim;
+    sim.scene = s;
+    sim.sort_interval = 0;
+    sim.solver.convergence = Convergence::Natural;
+    sim.solver.tol = 1e-14;
+    sim.solver.max_sweeps = 100;
+    const double m = s.p.m[b], I = s.p.I[b];
+    ASSERT_EQ(sim.step(), 0);
+    const double rn = sim.contacts.pp.row[0].rn;
+    EXPECT_NEAR(rn, m * 1.0 * s.dt, 1e-12);
+    const double w1 = sim.scene.p.w[1];
+    EXPECT_NEAR(w1, 2.0 - mur * rn / I, 1e-12) << "mu_r " << mur;
+    if (mur > 0) EXPECT_NEAR(std::abs(sim.contacts.pp.tr[0]), mur * rn, 1e-14);
+  }
 }

@@ -16,6 +16,7 @@
 #include "nscd/scene.hpp"
 
 #include <petscsys.h>
+#include <petscvec.h>
 
 #include <cstdint>
 #include <string>
@@ -98,6 +99,14 @@ public:
   Exchanger *exchanger = nullptr;
   // Wall velocity change accumulated this sweep (walls are shared by all ranks).
   std::vector<double> wall_dv;
+  // The owned contact rows as rows of a distributed PETSc layout with block size 2
+  // (Rn, Rt): particle-particle rows first, then wall rows. Rebuilt by assemble().
+  PetscLayout layout = nullptr;
+
+  NcpProblem() = default;
+  NcpProblem(const NcpProblem &) = delete;
+  NcpProblem &operator=(const NcpProblem &) = delete;
+  ~NcpProblem();
 
   // Builds the problem from the scene and the detected contacts (warm start included).
   PetscErrorCode assemble(const Scene &s, Contacts &c, MPI_Comm comm);
@@ -105,8 +114,9 @@ public:
   void store_velocities(Scene &s) const;
   // Global natural-map error: returns ||F||^2, ||R||^2, ||u||^2 over owned contacts.
   PetscErrorCode residual(double *F2, double *R2, double *u2) const;
-  // Recomputes body velocities from v0 and the impulses (used by Jacobi-type solvers).
   PetscInt n_owned() const { return c->n_owned(); }
+  // The owned impulses as a distributed Vec on `layout` (block size 2), a copy.
+  PetscErrorCode impulses(Vec *R) const;
 };
 
 // Solver registry (STYLE.md: a registered name with one constructor).

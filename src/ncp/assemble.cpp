@@ -104,6 +104,11 @@ PetscErrorCode NcpProblem::assemble(const Scene &s, Contacts &cs, MPI_Comm cm)
     }
   }
   PetscCallMPI(MPI_Allreduce(&q2, &q_norm2, 1, MPI_DOUBLE, MPI_SUM, comm));
+  PetscCall(PetscLayoutDestroy(&layout));
+  PetscCall(PetscLayoutCreate(comm, &layout));
+  PetscCall(PetscLayoutSetBlockSize(layout, 2));
+  PetscCall(PetscLayoutSetLocalSize(layout, 2 * cs.n_owned()));
+  PetscCall(PetscLayoutSetUp(layout));
 
   // Warm start: v = v0 + M^-1 H^T R for the impulses carried over from the last step.
   // Every rank applies all its rows (owned and foreign) to its bodies, so native and
@@ -128,6 +133,28 @@ PetscErrorCode NcpProblem::assemble(const Scene &s, Contacts &cs, MPI_Comm cm)
     PetscCallMPI(MPI_Allreduce(wdv.data(), g.data(), (int)wall.size(), MPI_DOUBLE, MPI_SUM, comm));
     for (size_t k = 0; k < wall.size(); ++k) wall[k].vn += g[k];
   }
+  PetscFunctionReturn(0);
+}
+
+NcpProblem::~NcpProblem() { PetscLayoutDestroy(&layout); }
+
+PetscErrorCode NcpProblem::impulses(Vec *R) const
+{
+  PetscInt n, N;
+  PetscScalar *a;
+  PetscFunctionBeginUser;
+  PetscCall(PetscLayoutGetLocalSize(layout, &n));
+  PetscCall(PetscLayoutGetSize(layout, &N));
+  PetscCall(VecCreateMPI(comm, n, N, R));
+  PetscCall(VecSetBlockSize(*R, 2));
+  PetscCall(VecGetArray(*R, &a));
+  PetscInt k = 0;
+  for (const ContactList *L : {&c->pp, &c->pw})
+    for (PetscInt i = 0; i < L->n_owned; ++i) {
+      a[k++] = L->row[i].rn;
+      a[k++] = L->row[i].rt;
+    }
+  PetscCall(VecRestoreArray(*R, &a));
   PetscFunctionReturn(0);
 }
 
