@@ -46,7 +46,7 @@ struct RunOptions {
   PetscBool quiet = PETSC_FALSE;
 };
 
-PetscErrorCode ReadRunOptions(RunOptions *o)
+PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
 {
   PetscBool set;
   PetscFunctionBeginUser;
@@ -63,7 +63,10 @@ PetscErrorCode ReadRunOptions(RunOptions *o)
   PetscCall(PetscOptionsBool("-cd_from_scratch", "Forget the impulses before every solve (forces from scratch)", "", o->from_scratch, &o->from_scratch, &set));
   PetscCall(PetscOptionsBool("-cd_error_if_not_converged", "Exit non-zero when a solve diverges or hits the sweep cap", "", o->error_if_not_converged, &o->error_if_not_converged, &set));
   PetscCall(PetscOptionsBool("-cd_quiet", "Print only the summary", "", o->quiet, &o->quiet, &set));
+  PetscCall(PetscOptionsInt("-cd_sort_interval", "Steps between spatial re-sorts of the particles (0: never)", "", sim->sort_interval, &sim->sort_interval, &set));
+  PetscCall(PetscOptionsReal("-cd_contact_margin", "Gap below which a pair is a contact, added to 2 v_max dt", "", sim->detect_opts.margin, &sim->detect_opts.margin, &set));
   PetscOptionsEnd();
+  PetscCheck(sim->detect_opts.margin >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_contact_margin must be >= 0");
   PetscCheck(o->steps >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steps %" PetscInt_FMT " must be >= 0", o->steps);
   PetscCheck(o->output_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_output_every must be >= 0");
   PetscCheck(o->measure_every >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_measure_every must be >= 1");
@@ -122,9 +125,7 @@ PetscErrorCode Run()
   sim.solver.convergence = Convergence::Global;
   PetscCall(SceneParamsFromCommandLine(&sp));
   PetscCall(SolverOptionsFromCommandLine(&sim.solver));
-  PetscCall(ReadRunOptions(&ro));
-  PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_sort_interval", &sim.sort_interval, nullptr));
-  PetscCall(PetscOptionsGetReal(nullptr, nullptr, "-cd_contact_margin", &sim.detect_opts.margin, nullptr));
+  PetscCall(ReadRunOptions(&ro, &sim));
   PetscCheck(size == 1, PETSC_COMM_WORLD, PETSC_ERR_SUP, "nscd-sim runs on one rank in this version; the distributed sweep is issue 3 (use mpiexec -n 1)");
   if (!ro.quiet) {
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", NSCD_GIT_REV, size));

@@ -48,7 +48,7 @@ const char *to_string(SolveStatus s);
 
 struct SolverOptions {
   std::string type = "nlgs";
-  SweepOrder order = SweepOrder::Random;
+  SweepOrder order = SweepOrder::Blocked;  // random order of spatial blocks: see docs/performance.md
   Convergence convergence = Convergence::Global;
   double omega = 1.0;          // relaxation
   double tol = 1e-6;           // natural-map error tolerance (convergence natural)
