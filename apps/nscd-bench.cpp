@@ -11,6 +11,7 @@ static const char help[] =
 // inside the timed loop). Prints one CSV line per size and order:
 //   disks, contacts, order, sweeps, seconds, ns_per_contact_update, error_after
 // The timed region is exactly the sweep loop (SolveStats::time_sweeps).
+#include "nscd/app.hpp"
 #include "nscd/scenes.hpp"
 #include "nscd/sim.hpp"
 
@@ -95,18 +96,4 @@ static PetscErrorCode Run()
   PetscFunctionReturn(0);
 }
 
-int main(int argc, char **argv)
-{
-  PetscCall(PetscInitialize(&argc, &argv, nullptr, help));
-  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
-  PetscErrorCode ierr = Run();
-  if (ierr) {
-    const char *text = nullptr;
-    char *specific = nullptr;
-    PetscErrorMessage(ierr, &text, &specific);
-    PetscPrintf(PETSC_COMM_WORLD, "nscd-bench: error: %s\n", specific && specific[0] ? specific : (text ? text : "unknown"));
-  }
-  PetscPopErrorHandler();
-  PetscFinalize();
-  return (int)ierr;
-}
+int main(int argc, char **argv) { return RunApp(argc, argv, help, "nscd-bench", Run); }

@@ -17,6 +17,7 @@ static const char help[] =
 //   4. Write the summary; exit non-zero on a diverged solve when asked to.
 #include "nscd/io.hpp"
 #include "nscd/measure.hpp"
+#include "nscd/app.hpp"
 #include "nscd/scenes.hpp"
 #include "nscd/sim.hpp"
 
@@ -282,23 +283,4 @@ PetscErrorCode Run()
 
 } // namespace
 
-int main(int argc, char **argv)
-{
-  PetscCall(PetscInitialize(&argc, &argv, nullptr, help));
-  // Errors end the run with one clear line and a non-zero exit, not a PETSc trace.
-  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
-  PetscErrorCode ierr = Run();
-  if (ierr) {
-    const char *text = nullptr;
-    char *specific = nullptr;
-    PetscErrorMessage(ierr, &text, &specific);
-    PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: error: %s%s%s\n", specific && specific[0] ? specific : "", specific && specific[0] ? " " : "",
-                text ? (std::string("(") + text + ")").c_str() : "");
-    PetscPopErrorHandler();
-    PetscFinalize();
-    return (int)ierr;
-  }
-  PetscPopErrorHandler();
-  PetscCall(PetscFinalize());
-  return 0;
-}
+int main(int argc, char **argv) { return RunApp(argc, argv, help, "nscd-sim", Run); }

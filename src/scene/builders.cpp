@@ -20,6 +20,34 @@ Wall make_wall(const char *name, int axis, int side, double pos, double mu)
   return w;
 }
 
+// Random loose placement of sp.n polydisperse disks (diameters uniform in
+// [dmin, 1]) on a jittered grid of columns over [0, Lx), periodic in x, in rows of
+// height >= 1.05 filling a height ~height, between a fixed bottom wall at y = 0 and a
+// top wall under the pressure P (mass: one layer of disks unless -cd_wall_mass);
+// with `moving` every disk gets a random unit velocity (the gas of Fig. 9.1).
+void place_loose(const SceneParams &sp, double Lx, double height, bool moving, Scene *s)
+{
+  std::mt19937_64 rng(sp.seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  const PetscInt ncol = std::max((PetscInt)1, (PetscInt)std::floor(Lx / 1.1));
+  const double sx = Lx / ncol;
+  const PetscInt nrow = (sp.n + ncol - 1) / ncol;
+  const double sy = std::max(1.1, (height - 1.0) / std::max<PetscInt>(nrow, 1));
+  s->box = Box{0.0, Lx, 0.0, nrow * sy + 1.0, true};
+  for (PetscInt k = 0; k < sp.n; ++k) {
+    const double r = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
+    const double jx = 0.5 * (sx - 2 * r) * (2 * U(rng) - 1), jy = 0.5 * (sy - 2 * r) * (2 * U(rng) - 1);
+    const double th = moving ? 2 * M_PI * U(rng) : 0.0;  // (packings draw 3 numbers per disk)
+    const double v = moving ? 1.0 : 0.0;
+    s->p.add_disk(k, (k % ncol + 0.5) * sx + jx, 0.5 + (k / ncol + 0.5) * sy + jy, r, s->mat.rho, v * std::cos(th), v * std::sin(th));
+  }
+  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, sp.mu_wall));
+  Wall top = make_wall("top", 1, -1, 1.0 + nrow * sy, sp.mu_wall);
+  top.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Lx / 0.9;
+  top.force = -sp.pressure * Lx;
+  s->walls.push_back(top);
+}
+
 PetscErrorCode BuildChain(const SceneParams &sp, Scene *s)
 {
   PetscFunctionBeginUser;
@@ -88,26 +116,9 @@ PetscErrorCode BuildShear(const SceneParams &sp, Scene *s)
 PetscErrorCode BuildGas(const SceneParams &sp, Scene *s)
 {
   PetscFunctionBeginUser;
-  std::mt19937_64 rng(sp.seed);
-  std::uniform_real_distribution<double> U(0, 1);
   const double area = kMeanDiskArea * sp.n / 0.82;
   const double Lx = std::sqrt(area * sp.aspect), Ly = 5 * area / Lx;  // solid fraction ~0.16
-  s->box = Box{0.0, Lx, 0.0, Ly, true};
-  const PetscInt ncol = std::max((PetscInt)1, (PetscInt)std::floor(Lx / 1.05));
-  const double sx = Lx / ncol;
-  const PetscInt nrow = (sp.n + ncol - 1) / ncol;
-  const double sy = std::max(1.05, (Ly - 1.0) / std::max<PetscInt>(nrow, 1));
-  for (PetscInt k = 0; k < sp.n; ++k) {
-    const double r = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
-    const double jx = 0.5 * (sx - 2 * r) * (2 * U(rng) - 1), jy = 0.5 * (sy - 2 * r) * (2 * U(rng) - 1);
-    const double th = 2 * M_PI * U(rng);
-    s->p.add_disk(k, (k % ncol + 0.5) * sx + jx, 0.5 + (k / ncol + 0.5) * sy + jy, r, s->mat.rho, std::cos(th), std::sin(th));
-  }
-  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, sp.mu_wall));
-  Wall top = make_wall("top", 1, -1, 1.0 + nrow * sy, sp.mu_wall);
-  top.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Lx / 0.9;
-  top.force = -sp.pressure * Lx;
-  s->walls.push_back(top);
+  place_loose(sp, Lx, Ly, true, s);
   s->mat.mu_p = sp.mu;
   PetscFunctionReturn(0);
 }
@@ -133,32 +144,18 @@ PetscErrorCode BuildPiston(const SceneParams &sp, Scene *s)
 PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt *steps_used)
 {
   PetscFunctionBeginUser;
-  std::mt19937_64 rng(sp.seed);
-  std::uniform_real_distribution<double> U(0, 1);
   const double area = kMeanDiskArea * sp.n / 0.82;
   const double Lx = std::sqrt(area * sp.aspect);
   PetscCheck(Lx >= 4.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
              "A packing of %" PetscInt_FMT " disks with aspect %g is narrower than 4 diameters: use more disks or a larger -cd_aspect", sp.n, sp.aspect);
-  const PetscInt ncol = std::max((PetscInt)1, (PetscInt)std::floor(Lx / 1.1));
-  const double sx = Lx / ncol, sy = 1.1;
-  const PetscInt nrow = (sp.n + ncol - 1) / ncol;
-  s->box = Box{0.0, Lx, 0.0, nrow * sy + 1.0, true};
-  for (PetscInt k = 0; k < sp.n; ++k) {
-    const double r = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
-    const double jx = 0.5 * (sx - 2 * r) * (2 * U(rng) - 1), jy = 0.5 * (sy - 2 * r) * (2 * U(rng) - 1);
-    s->p.add_disk(k, (k % ncol + 0.5) * sx + jx, 0.5 + (k / ncol + 0.5) * sy + jy, r, s->mat.rho);
-  }
-  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, 0.0));
-  Wall top = make_wall("top", 1, -1, 1.0 + nrow * sy, 0.0);
-  top.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Lx / 0.9;
-  top.force = -sp.pressure * Lx;
-  s->walls.push_back(top);
+  place_loose(sp, Lx, 0.0, false, s);
   s->pressure = sp.pressure;
   s->dt = sp.dt;
   s->n_global = sp.n;
   s->p.n_native = s->p.size();
   // Compress frictionless (denser, 5.2) until at rest.
   Simulation sim;
+  sim.comm = PETSC_COMM_SELF;  // every rank compresses the whole scene by itself (same result as one rank)
   sim.scene = *s;
   sim.scene.mat.mu_p = sp.prep_mu;
   for (Wall &w : sim.scene.walls) w.mu = sp.prep_mu;

@@ -1,0 +1,8 @@
+// The common frame of the apps: PETSc initialisation, and errors reported as one line
+// "<app>: error: <message>" with a non-zero exit instead of a PETSc trace.
+#pragma once
+#include <petscsys.h>
+
+namespace nscd {
+int RunApp(int argc, char **argv, const char *help, const char *app, PetscErrorCode (*body)());
+} // namespace nscd
