@@ -1,0 +1,174 @@
+static const char help[] =
+  "nscd-solve: solves one FCLIB local frictional-contact problem (HDF5) on any number of ranks\n"
+  "and prints one JSON object (file, contacts, dim, solver, ranks, sweeps, status, error,\n"
+  "error_siconos, time).\n"
+  "\n"
+  "  nscd-solve FILE.hdf5 [-cd_solver_type nlgs|jacobi|apgd|vi] [-cd_tol 1e-8]\n"
+  "             [-cd_max_sweeps 10000] [-cd_omega W] [-cd_save OUT.hdf5] [-cd_json OUT.json]\n"
+  "             [-cd_guess] [-cd_metis 0] [-cd_monitor]\n"
+  "\n"
+  "  error = ||F|| / ||q||, error_siconos = ||F|| / max(||q||, ||r||, ||u||), with the natural\n"
+  "  map F = r - P_K(r - (u + mu ||u_T|| e_N)); vi solves the frictionless LCP only.\n"
+  "\n"
+  "Sample runs:\n"
+  "  nscd-solve tests/data/fclib/fc2d-siconos-problem00071.hdf5 -cd_solver_type nlgs\n"
+  "  mpiexec -n 3 nscd-solve tests/data/fclib/fc3d-lmgc90-periobox-60.hdf5 -cd_solver_type apgd \\\n"
+  "      -cd_tol 1e-6 -cd_save out.hdf5 -cd_json out.json\n"
+  "  nscd-solve tests/data/fclib/fc2d-siconos-problem00031.hdf5 -cd_solver_type vi -cd_vi_snes_monitor\n"
+  "  nscd-solve out.hdf5 -cd_guess      # restart from a saved solution: converged at sweep 0\n"
+  "  nscd-solve -help\n\n";
+
+#include <petscsys.h>
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "nscd/app.hpp"
+#include "nscd/assembled.hpp"
+#include "nscd/fclib.hpp"
+
+namespace {
+
+std::string json_escape(const std::string &s)
+{
+  std::string o;
+  for (char c : s) {
+    if (c == '"' || c == '\\') { o += '\\'; o += c; }
+    else if ((unsigned char)c < 0x20) { char b[8]; std::snprintf(b, sizeof b, "\\u%04x", c); o += b; }
+    else o += c;
+  }
+  return o;
+}
+
+std::string num(double v)
+{
+  if (!std::isfinite(v)) return "null";
+  char b[64];
+  std::snprintf(b, sizeof b, "%.6e", v);
+  return b;
+}
+
+// Broadcasts a string from rank 0.
+PetscErrorCode bcast_string(MPI_Comm comm, std::string *s)
+{
+  PetscFunctionBeginUser;
+  int n = (int)s->size();
+  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
+  s->resize(n);
+  if (n > 0) PetscCallMPI(MPI_Bcast(&(*s)[0], n, MPI_CHAR, 0, comm));
+  PetscFunctionReturn(0);
+}
+
+int g_argc = 0;
+char **g_argv = nullptr;
+
+// The app body (run by nscd::RunApp: bad input is a PETSc error reported as one line
+// "nscd-solve: error: ..." with exit code 1).
+PetscErrorCode run()
+{
+  MPI_Comm comm = PETSC_COMM_WORLD;
+  PetscMPIInt rank, size;
+  const int argc = g_argc;
+  char **argv = g_argv;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  char file[PETSC_MAX_PATH_LEN] = "", save[PETSC_MAX_PATH_LEN] = "", json[PETSC_MAX_PATH_LEN] = "";
+  if (argc > 1 && argv[1][0] != '-') PetscCall(PetscStrncpy(file, argv[1], sizeof file));
+  PetscBool metis = PETSC_TRUE, help_given = PETSC_FALSE, guess = PETSC_FALSE;
+  PetscCall(PetscOptionsHasHelp(nullptr, &help_given));
+  PetscOptionsBegin(comm, "cd_", "nscd-solve: FCLIB problem solver", "nscd");
+  PetscCall(PetscOptionsString("-file", "FCLIB HDF5 file (or the first argument)", "", file, file, sizeof file, nullptr));
+  PetscCall(PetscOptionsString("-save", "Write the problem and /solution/{r,u} to this HDF5 file", "", save, save,
+                               sizeof save, nullptr));
+  PetscCall(PetscOptionsString("-json", "Also write the JSON summary to this file", "", json, json, sizeof json,
+                               nullptr));
+  PetscCall(PetscOptionsBool("-metis", "Partition the contacts with METIS (else contiguous blocks)", "", metis,
+                             &metis, nullptr));
+  PetscCall(PetscOptionsBool("-guess", "Start from the file's /solution/r (else r = 0)", "", guess, &guess, nullptr));
+  PetscOptionsEnd();
+  nscd::AssembledSolveSettings s;
+  PetscCall(nscd::assembled_settings_from_options(comm, &s));
+  if (!file[0]) {
+    if (help_given) PetscFunctionReturn(0);
+    SETERRQ(comm, PETSC_ERR_USER_INPUT, "no input file (nscd-solve FILE.hdf5 [options]; -help lists the options)");
+  }
+  // Read on rank 0.
+  nscd::FclibLocal prob;
+  nscd::FclibSolution given;
+  std::string msg;
+  if (rank == 0) {
+    msg = nscd::fclib_read_local(file, prob, &given);
+    if (msg.empty() && guess && given.r.size() != prob.q.size())
+      msg = std::string(file) + ": -cd_guess given but the file has no /solution/r of the right size";
+  }
+  PetscCall(bcast_string(comm, &msg));
+  PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_READ, "%s", msg.c_str());
+  nscd::AssembledProblem P;
+  PetscCall(nscd::assembled_from_fclib(comm, rank == 0 ? &prob : nullptr, metis, &P));
+  Vec r, u;
+  PetscCall(nscd::assembled_create_vecs(P, &r, &u));
+  if (guess) PetscCall(nscd::assembled_scatter_original(P, given.r, r));
+  nscd::AssembledSolveResult res;
+  PetscCall(nscd::assembled_solve(P, s, r, u, &res));
+
+  std::string out = "{";
+  out += "\"file\": \"" + json_escape(file) + "\"";
+  out += ", \"contacts\": " + std::to_string(P.n_contacts);
+  out += ", \"dim\": " + std::to_string(P.dim);
+  out += ", \"solver\": \"" + json_escape(res.solver) + "\"";
+  out += ", \"ranks\": " + std::to_string(size);
+  out += ", \"sweeps\": " + std::to_string(res.sweeps);
+  out += ", \"status\": \"" + res.status + "\"";
+  out += ", \"error\": " + num(res.err.error);
+  out += ", \"error_siconos\": " + num(res.err.error_siconos);
+  out += ", \"time\": " + num(res.time);
+  out += ", \"tol\": " + num(s.tol);
+  out += ", \"edge_cut\": " + std::to_string(P.edge_cut);
+  if (res.solver == "nlgs" || res.solver == "jacobi") out += ", \"omega\": " + num(res.omega);
+  if (res.solver == "nlgs" && size > 1)
+    out += ", \"boundary_contacts\": " + std::to_string(res.boundary_contacts) +
+           ", \"boundary_omega\": " + num(res.boundary_omega);
+  if (res.frictionless) {
+    out += ", \"frictionless\": true, \"error_lcp\": " + num(res.error_lcp);
+    out += ", \"note\": \"vi solves the frictionless LCP (r_T = 0); error is the frictional natural map\"";
+  }
+  out += "}";
+  PetscCall(PetscPrintf(comm, "%s\n", out.c_str()));
+  if (json[0]) {
+    int ok = 1;
+    if (rank == 0) {
+      FILE *f = std::fopen(json, "w");
+      ok = f != nullptr;
+      if (f) {
+        std::fprintf(f, "%s\n", out.c_str());
+        std::fclose(f);
+      }
+    }
+    PetscCallMPI(MPI_Bcast(&ok, 1, MPI_INT, 0, comm));
+    PetscCheck(ok, comm, PETSC_ERR_FILE_OPEN, "cannot write %s", json);
+  }
+  if (save[0]) {
+    nscd::FclibSolution sol;
+    PetscCall(nscd::assembled_gather_original(P, r, &sol.r));
+    PetscCall(nscd::assembled_gather_original(P, u, &sol.u));
+    std::string err;
+    if (rank == 0) err = nscd::fclib_write_local(save, prob, &sol);
+    PetscCall(bcast_string(comm, &err));
+    PetscCheck(err.empty(), comm, PETSC_ERR_FILE_WRITE, "%s", err.c_str());
+  }
+  PetscCall(VecDestroy(&r));
+  PetscCall(VecDestroy(&u));
+  PetscCall(nscd::assembled_destroy(&P));
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+  g_argc = argc;
+  g_argv = argv;
+  return nscd::RunApp(argc, argv, help, "nscd-solve", run);
+}
