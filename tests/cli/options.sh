@@ -3,6 +3,7 @@
 # impossible scenes end with one clear message and a non-zero exit, a good run prints
 # its options and writes the CSV, HDF5/XDMF and JSON it was asked for.
 set -u
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 B=${1:?build dir}
 SIM="$B/nscd-sim"
 T=$(mktemp -d)

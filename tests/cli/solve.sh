@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# nscd-solve on the shared FCLIB files: JSON with the required fields, solutions that
+# meet the tolerance on 1 and 3 ranks, the saved solution read back as a warm start,
+# and bad input rejected with one clear line and a non-zero exit.
+set -u
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+B=${1:?build dir}
+S="$B/nscd-solve"
+D="$(dirname "$0")/../data/fclib"
+T=$(mktemp -d)
+fail=0
+check() {  # check np file solver tol
+  out=$(mpiexec -n "$1" --oversubscribe "$S" "$D/$2" -cd_solver_type "$3" -cd_tol "$4" -cd_max_sweeps 20000 2>&1) || { echo "FAIL: $*: exit $?"; echo "$out" | tail -3; fail=1; return; }
+  echo "$out" | tail -1 | /usr/bin/python3 -c '
+import json, sys
+d = json.loads(sys.stdin.read())
+need = ["contacts", "dim", "solver", "ranks", "sweeps", "error", "error_siconos", "time", "status"]
+miss = [k for k in need if k not in d]
+assert not miss, miss
+assert d["status"] == "converged" and d["error"] <= float(sys.argv[1]), (d["status"], d["error"])
+assert d["ranks"] == int(sys.argv[2])
+print("ok: %s %s np=%d sweeps=%d error=%.2e" % (sys.argv[3], d["solver"], d["ranks"], d["sweeps"], d["error"]))
+' "$4" "$1" "$2" || { echo "FAIL: $*"; fail=1; }
+}
+for np in 1 3; do
+  check $np fc2d-siconos-problem00031.hdf5 nlgs 1e-8
+  check $np fc2d-siconos-problem00071.hdf5 nlgs 1e-8
+  check $np fc2d-siconos-problem00071.hdf5 apgd 1e-8
+  check $np fc3d-lmgc90-periobox-60.hdf5 nlgs 1e-6
+  check $np fc3d-fclib-boxes-stack-48.hdf5 apgd 1e-6
+done
+# Save, then restart from the saved solution: converged at once.
+"$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_tol 1e-10 -cd_save "$T/sol.hdf5" > /dev/null || { echo "FAIL: save"; fail=1; }
+h5dump -d /solution/r "$T/sol.hdf5" > /dev/null || { echo "FAIL: /solution/r missing"; fail=1; }
+out=$("$S" "$T/sol.hdf5" -cd_guess -cd_tol 1e-9 2>&1 | tail -1)
+echo "$out" | grep -q '"sweeps": 0' || { echo "FAIL: restart from the saved solution: $out"; fail=1; }
+# Bad input.
+for args in "/nonexistent.hdf5" "$D/README.md" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type nosuch" "$D/fc2d-siconos-problem00031.hdf5 -cd_tol -1"; do
+  out=$($S $args 2>&1); rc=$?
+  if [ $rc -eq 0 ] || ! echo "$out" | grep -q "nscd-solve: error:"; then echo "FAIL: nscd-solve $args: rc=$rc $out" | head -3; fail=1; else echo "ok: rejected $args"; fi
+done
+rm -rf "$T"
+exit $fail
