@@ -29,6 +29,22 @@ struct StepRecord {
   double t_detect = 0, t_assemble = 0, t_solve = 0, t_integrate = 0;
 };
 
+class Simulation;
+
+// The distributed decomposition stage (thesis 9.4.1; include/nscd/distribute.hpp). With
+// none (the default) the step is the single-rank one.
+class Decomposer {
+public:
+  virtual ~Decomposer() = default;
+  // Replaces sort + detection + warm-start recall of detect_and_assemble: migrates the
+  // particles, appends ghosts, detects, assigns contact ownership, recalls impulses.
+  virtual PetscErrorCode detect(Simulation &sim, double range, double cell, DetectStats *ds) = 0;
+  // After assembly (ghost velocities include the owners' warm start).
+  virtual PetscErrorCode assembled(Simulation &sim) = 0;
+  // End of Simulation::step (after integrate and diagnostics): load balancing decisions.
+  virtual PetscErrorCode stepped(Simulation &sim) = 0;
+};
+
 class Simulation {
 public:
   MPI_Comm comm = PETSC_COMM_WORLD;
@@ -40,6 +56,7 @@ public:
   DetectOptions detect_opts;
   StepRecord last;
   PetscInt sort_interval = 20;   // steps between spatial re-sorts of the particles
+  Decomposer *decomposer = nullptr;  // distributed runs (not owned)
   // Totals over the run.
   double time_detect = 0, time_assemble = 0, time_solve = 0, time_integrate = 0;
   double time_sweeps = 0, contact_updates = 0;

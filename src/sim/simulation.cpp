@@ -45,14 +45,18 @@ PetscErrorCode Simulation::detect_and_assemble()
   PetscCallMPI(MPI_Allreduce(&vloc, &vmax, 1, MPI_DOUBLE, MPI_MAX, comm));
   const double range = 2 * vmax * scene.dt + detect_opts.margin;
   const double cell = std::max(2 * scene.p.max_radius() + range, detect_opts.min_cell);
-  if (sort_interval > 0 && scene.step % sort_interval == 0) sort_particles_by_cell(scene, cell);
   DetectStats ds;
-  PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds));
-  if (detect_opts.warm_start) memory.recall(contacts);
+  if (decomposer) PetscCall(decomposer->detect(*this, range, cell, &ds));
+  else {
+    if (sort_interval > 0 && scene.step % sort_interval == 0) sort_particles_by_cell(scene, cell);
+    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds));
+    if (detect_opts.warm_start) memory.recall(contacts);
+  }
   PetscCall(PetscLogEventEnd(ev_->detect, 0, 0, 0, 0));
   double t1 = MPI_Wtime();
   PetscCall(PetscLogEventBegin(ev_->assemble, 0, 0, 0, 0));
   PetscCall(problem.assemble(scene, contacts, comm));
+  if (decomposer) PetscCall(decomposer->assembled(*this));
   PetscCall(PetscLogEventEnd(ev_->assemble, 0, 0, 0, 0));
   double t2 = MPI_Wtime();
   last.t_detect = t1 - t0;
@@ -148,6 +152,7 @@ PetscErrorCode Simulation::step()
   sweeps_total += last.solve.sweeps;
   steps_done += 1;
   if (last.solve.status == SolveStatus::Diverged) n_diverged += 1;
+  if (decomposer) PetscCall(decomposer->stepped(*this));
   PetscFunctionReturn(0);
 }
 
