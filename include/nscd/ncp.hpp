@@ -128,4 +128,13 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *opt);
 PetscErrorCode SolverOptionsView(const SolverOptions &opt);
 extern PetscFunctionList NcpList;
 
+// Helpers of the shared driver (solve.cpp) for solvers in other files.
+// Sets st->error and st->error_siconos from the natural-map residual (collective).
+PetscErrorCode NcpFinalError(NcpProblem &prob, SolveStats *st);
+// Sums the walls' velocity changes of this iteration (P.wall_dv) over the ranks and
+// clears wall_dv (walls are shared by all ranks). Collective.
+PetscErrorCode NcpSyncWalls(NcpProblem &prob);
+// "apgd" (src/ncp/apgd.cpp): accelerated projected gradient with adaptive restart.
+PetscErrorCode NcpSolveAPGD(NcpProblem &prob, const SolverOptions &opt, SolveStats *st);
+
 } // namespace nscd

@@ -7,6 +7,7 @@
 // jacobi every contact updated from the previous sweep's values (relaxation omega).
 // mixed  a random fraction p of the contacts updated from the previous sweep's values,
 //        the rest sequentially (the experiment of thesis 9.3.2, Fig. 9.2).
+// apgd   accelerated projected gradient (src/ncp/apgd.cpp; natural-map test only).
 // All share the single-contact solve, the convergence tests (natural-map error, thesis
 // criteria I and II) and the divergence detection of the driver loop below.
 #include "nscd/kernels.hpp"
@@ -387,6 +388,9 @@ PetscErrorCode SolveMixed(NcpProblem &P, const SolverOptions &o, SolveStats *st)
 
 } // namespace
 
+PetscErrorCode NcpFinalError(NcpProblem &P, SolveStats *st) { return final_error(P, st); }
+PetscErrorCode NcpSyncWalls(NcpProblem &P) { return sync_walls(P); }
+
 PetscErrorCode NcpRegister(const char *name, NcpSolveFn fn)
 {
   PetscFunctionBeginUser;
@@ -403,6 +407,7 @@ PetscErrorCode NcpRegisterAll()
   PetscCall(NcpRegister("nlgs", SolveNLGS));
   PetscCall(NcpRegister("jacobi", SolveJacobi));
   PetscCall(NcpRegister("mixed", SolveMixed));
+  PetscCall(NcpRegister("apgd", NcpSolveAPGD));
   PetscFunctionReturn(0);
 }
 

@@ -1,0 +1,325 @@
+// Export of a step's NCP as an assembled problem and as an FCLIB file (export.hpp).
+#include "nscd/export.hpp"
+
+#include "nscd/kernels.hpp"
+
+#include <petscmat.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <numeric>
+#include <string>
+#include <vector>
+
+namespace nscd {
+
+namespace {
+
+// Column of body dof d (0: vx, 1: vy, 2: w) of the body with global number b.
+inline PetscInt body_col(PetscInt b, int d) { return 3 * b + d; }
+
+// The contact velocity at R = 0 (with the gap term) of every owned row, layout order:
+// v0 = v - M^-1 H^T R on a copy of the bodies (every local row removed, then the ghost
+// update of the distributed driver removes the rows other ranks own).
+PetscErrorCode free_velocity(const NcpProblem &P, PetscMPIInt size, std::vector<double> *q)
+{
+  PetscFunctionBeginUser;
+  Contacts C = *P.c;
+  NcpProblem Z;
+  Z.comm = P.comm;
+  Z.body = P.body;
+  Z.n_native = P.n_native;
+  Z.wall = P.wall;
+  Z.wall_dv.assign(P.wall.size(), 0.0);
+  Z.c = &C;
+  Z.mu_p = P.mu_p;
+  Z.mu_r = P.mu_r;
+  Z.friction = P.friction;
+  Z.rolling = P.rolling;
+  Z.exchanger = P.exchanger;
+  // Owned rows here; foreign rows come back with the exchange (their owners' values, 0).
+  for (PetscInt k = 0; k < C.pp.n_owned; ++k) {
+    ContactRow &r = C.pp.row[k];
+    if (r.rn != 0 || r.rt != 0) pp_apply(r, Z.body[r.i], Z.body[r.j], -r.rn, -r.rt);
+    r.rn = r.rt = 0;
+  }
+  for (PetscInt k = 0; k < C.pw.n_owned; ++k) {
+    ContactRow &r = C.pw.row[k];
+    if (r.rn != 0 || r.rt != 0) {
+      const double dv = pw_apply(r, Z.body[r.i], Z.wall[r.j], -r.rn, -r.rt);
+      Z.wall[r.j].vn += dv;
+      Z.wall_dv[r.j] += dv;
+    }
+    r.rn = r.rt = 0;
+  }
+  if (size > 1) {
+    PetscCall(NcpSyncWalls(Z));
+    PetscCall(Z.exchanger->exchange(Z));
+  } else {
+    // One rank: the foreign rows (none expected) are removed directly.
+    for (PetscInt k = C.pp.n_owned; k < C.pp.size(); ++k) {
+      ContactRow &r = C.pp.row[k];
+      if (r.rn != 0 || r.rt != 0) pp_apply(r, Z.body[r.i], Z.body[r.j], -r.rn, -r.rt);
+      r.rn = r.rt = 0;
+    }
+  }
+  q->resize(2 * (size_t)C.n_owned());
+  size_t m = 0;
+  for (PetscInt k = 0; k < C.pp.n_owned; ++k, ++m) {
+    const ContactRow &r = C.pp.row[k];
+    pp_velocity(r, Z.body[r.i], Z.body[r.j], (*q)[2 * m], (*q)[2 * m + 1]);
+  }
+  for (PetscInt k = 0; k < C.pw.n_owned; ++k, ++m) {
+    const ContactRow &r = C.pw.row[k];
+    pw_velocity(r, Z.body[r.i], Z.wall[r.j], (*q)[2 * m], (*q)[2 * m + 1]);
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode NcpExportAssembled(const NcpProblem &P, AssembledProblem *A)
+{
+  MPI_Comm comm = P.comm;
+  PetscMPIInt size;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  PetscCheck(P.c && P.layout, comm, PETSC_ERR_ARG_WRONGSTATE, "NcpExportAssembled: the problem is not assembled");
+  const ContactList &pp = P.c->pp, &pw = P.c->pw;
+  const PetscInt npp = pp.n_owned, npw = pw.n_owned, n = npp + npw;
+  PetscInt rstart, rend, N;
+  PetscCall(PetscLayoutGetRange(P.layout, &rstart, &rend));
+  PetscCall(PetscLayoutGetSize(P.layout, &N));
+  PetscCheck(rend - rstart == 2 * n, PETSC_COMM_SELF, PETSC_ERR_PLIB, "NcpExportAssembled: layout does not match the owned contacts");
+  if (size > 1) {
+    const bool keys = (PetscInt)pp.key.size() >= npp && (PetscInt)pw.key.size() >= npw;
+    int ok = keys && P.exchanger ? 1 : 0, all = 0;
+    PetscCallMPI(MPI_Allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, comm));
+    PetscCheck(all, comm, PETSC_ERR_ARG_WRONGSTATE,
+               "NcpExportAssembled on %d ranks needs the contact keys (global particle ids) and the problem's Exchanger", (int)size);
+  }
+  // Global body numbers: local indices on one rank, global ids (from the keys) otherwise.
+  auto bid_i = [&](const ContactList &L, PetscInt k) -> PetscInt {
+    return size == 1 ? (PetscInt)L.row[k].i : (PetscInt)(std::uint32_t)(L.key[k] >> 32);
+  };
+  auto bid_j = [&](const ContactList &L, PetscInt k) -> PetscInt {
+    return size == 1 ? (PetscInt)L.row[k].j : (PetscInt)(std::uint32_t)(L.key[k] & 0xffffffffu);
+  };
+  PetscInt nb = 0;
+  if (size == 1) nb = (PetscInt)P.body.size();
+  else {
+    PetscInt mx = -1;
+    for (PetscInt k = 0; k < npp; ++k) mx = std::max({mx, bid_i(pp, k), bid_j(pp, k)});
+    for (PetscInt k = 0; k < npw; ++k) mx = std::max(mx, bid_i(pw, k));
+    PetscCallMPI(MPI_Allreduce(&mx, &nb, 1, MPIU_INT, MPI_MAX, comm));
+    nb += 1;
+  }
+  const PetscInt nw = (PetscInt)P.wall.size(), ncol = 3 * nb + nw;
+
+  // H: rows = owned contacts (N, T), columns = mobile body dofs; M^-1 on H's columns.
+  Mat H, Ht, WH;
+  Vec minv;
+  PetscCall(MatCreateAIJ(comm, 2 * n, PETSC_DECIDE, PETSC_DETERMINE, ncol, 6, nullptr, 6, nullptr, &H));
+  PetscCall(MatSetOption(H, MAT_NEW_NONZERO_ALLOCATION_ERR, PETSC_FALSE));
+  PetscCall(MatCreateVecs(H, &minv, nullptr));
+  PetscCall(VecSet(minv, 0.0));
+  {
+    PetscInt cols[6];
+    PetscScalar vn[6], vt[6];
+    std::vector<PetscInt> mcol;
+    std::vector<PetscScalar> mval;
+    auto add_body = [&](const BodyRow &b, PetscInt id, double sgn, double nx, double ny, int &c) {
+      if (b.inv_m > 0) {
+        cols[c] = body_col(id, 0); vn[c] = sgn * nx; vt[c] = -sgn * ny; ++c;
+        cols[c] = body_col(id, 1); vn[c] = sgn * ny; vt[c] = sgn * nx; ++c;
+        mcol.push_back(body_col(id, 0)); mval.push_back(b.inv_m);
+        mcol.push_back(body_col(id, 1)); mval.push_back(b.inv_m);
+      }
+      if (b.inv_I > 0 && b.r > 0) {
+        cols[c] = body_col(id, 2); vn[c] = 0; vt[c] = -b.r; ++c;
+        mcol.push_back(body_col(id, 2)); mval.push_back(b.inv_I);
+      }
+    };
+    PetscInt row = rstart;
+    for (PetscInt k = 0; k < npp; ++k, row += 2) {
+      const ContactRow &r = pp.row[k];
+      int c = 0;
+      // u = H v: (v_j - v_i).n, (v_j - v_i).t - w_i r_i - w_j r_j (kernels.hpp).
+      add_body(P.body[r.i], bid_i(pp, k), -1.0, r.nx, r.ny, c);
+      add_body(P.body[r.j], bid_j(pp, k), +1.0, r.nx, r.ny, c);
+      PetscCall(MatSetValues(H, 1, &row, c, cols, vn, INSERT_VALUES));
+      const PetscInt rt = row + 1;
+      PetscCall(MatSetValues(H, 1, &rt, c, cols, vt, INSERT_VALUES));
+    }
+    for (PetscInt k = 0; k < npw; ++k, row += 2) {
+      const ContactRow &r = pw.row[k];
+      const WallRow &wl = P.wall[r.j];
+      int c = 0;
+      add_body(P.body[r.i], bid_i(pw, k), -1.0, r.nx, r.ny, c);
+      if (wl.inv_m > 0) {
+        // The wall's free velocity along its axis (its tangential one is prescribed).
+        const PetscInt wc = 3 * nb + r.j;
+        cols[c] = wc;
+        vn[c] = wl.axis == 1 ? r.ny : r.nx;
+        vt[c] = wl.axis == 1 ? r.nx : -r.ny;
+        ++c;
+        mcol.push_back(wc); mval.push_back(wl.inv_m);
+      }
+      PetscCall(MatSetValues(H, 1, &row, c, cols, vn, INSERT_VALUES));
+      const PetscInt rt = row + 1;
+      PetscCall(MatSetValues(H, 1, &rt, c, cols, vt, INSERT_VALUES));
+    }
+    if (!mcol.empty()) PetscCall(VecSetValues(minv, (PetscInt)mcol.size(), mcol.data(), mval.data(), INSERT_VALUES));
+  }
+  PetscCall(MatAssemblyBegin(H, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(H, MAT_FINAL_ASSEMBLY));
+  PetscCall(VecAssemblyBegin(minv));
+  PetscCall(VecAssemblyEnd(minv));
+  PetscCall(MatTranspose(H, MAT_INITIAL_MATRIX, &Ht));
+  PetscCall(MatDiagonalScale(Ht, minv, nullptr));
+  PetscCall(MatMatMult(H, Ht, MAT_INITIAL_MATRIX, PETSC_DEFAULT, &WH));
+  PetscCall(MatDestroy(&Ht));
+  PetscCall(MatDestroy(&H));
+  PetscCall(VecDestroy(&minv));
+
+  // W with block size 2 on the contact layout (the loader's form: MPIAIJ from local CSR).
+  std::vector<PetscInt> ia(2 * n + 1, 0), ja;
+  std::vector<PetscScalar> va;
+  std::vector<PetscInt> ghosts;
+  for (PetscInt row = rstart; row < rend; ++row) {
+    PetscInt nc;
+    const PetscInt *cols;
+    const PetscScalar *vals;
+    PetscCall(MatGetRow(WH, row, &nc, &cols, &vals));
+    for (PetscInt k = 0; k < nc; ++k) {
+      ja.push_back(cols[k]);
+      va.push_back(vals[k]);
+      if (cols[k] < rstart || cols[k] >= rend) ghosts.push_back(cols[k] / 2);
+    }
+    ia[row - rstart + 1] = (PetscInt)ja.size();
+    PetscCall(MatRestoreRow(WH, row, &nc, &cols, &vals));
+  }
+  PetscCall(MatDestroy(&WH));
+  std::sort(ghosts.begin(), ghosts.end());
+
+  *A = AssembledProblem();
+  A->comm = comm;
+  A->dim = 2;
+  A->n_contacts = N / 2;
+  A->cstart = rstart / 2;
+  A->cend = rend / 2;
+  A->n_ghost = (PetscInt)(std::unique(ghosts.begin(), ghosts.end()) - ghosts.begin());
+  A->original.resize(n);
+  std::iota(A->original.begin(), A->original.end(), A->cstart);
+  PetscCall(MatCreate(comm, &A->W));
+  PetscCall(MatSetSizes(A->W, 2 * n, 2 * n, N, N));
+  PetscCall(MatSetBlockSize(A->W, 2));
+  PetscCall(MatSetType(A->W, MATMPIAIJ));
+  PetscCall(MatMPIAIJSetPreallocationCSR(A->W, ia.data(), ja.empty() ? nullptr : ja.data(), va.empty() ? nullptr : va.data()));
+
+  std::vector<double> q;
+  PetscCall(free_velocity(P, size, &q));
+  PetscCall(MatCreateVecs(A->W, nullptr, &A->q));
+  PetscCall(VecSetBlockSize(A->q, 2));
+  {
+    PetscScalar *a;
+    PetscCall(VecGetArray(A->q, &a));
+    std::copy(q.begin(), q.end(), a);
+    PetscCall(VecRestoreArray(A->q, &a));
+  }
+  PetscCall(VecCreateMPI(comm, n, N / 2, &A->mu));
+  {
+    PetscScalar *a;
+    PetscCall(VecGetArray(A->mu, &a));
+    for (PetscInt k = 0; k < npp; ++k) a[k] = P.friction ? P.mu_p : 0.0;
+    for (PetscInt k = 0; k < npw; ++k) a[npp + k] = P.friction ? pw.mu[k] : 0.0;
+    PetscCall(VecRestoreArray(A->mu, &a));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode NcpExportFclib(const NcpProblem &P, const char *path, const char *title, const char *description)
+{
+  MPI_Comm comm = P.comm;
+  PetscMPIInt rank, size;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  PetscCheck(path && path[0], comm, PETSC_ERR_ARG_NULL, "NcpExportFclib: no file name");
+  AssembledProblem A;
+  PetscCall(NcpExportAssembled(P, &A));
+  Vec R, u;
+  PetscCall(P.impulses(&R));
+  PetscCall(VecDuplicate(A.q, &u));
+  PetscCall(MatMultAdd(A.W, R, A.q, u));
+  FclibLocal f;
+  FclibSolution sol;
+  PetscCall(assembled_gather_original(A, A.q, &f.q));
+  PetscCall(assembled_gather_original(A, A.mu, &f.mu));
+  PetscCall(assembled_gather_original(A, R, &sol.r));
+  PetscCall(assembled_gather_original(A, u, &sol.u));
+  PetscCall(VecDestroy(&R));
+  PetscCall(VecDestroy(&u));
+  // W's rows (layout order = original order) to rank 0.
+  PetscInt rstart, rend;
+  PetscCall(MatGetOwnershipRange(A.W, &rstart, &rend));
+  std::vector<int> len(rend - rstart), col;
+  std::vector<double> val;
+  for (PetscInt row = rstart; row < rend; ++row) {
+    PetscInt nc;
+    const PetscInt *cols;
+    const PetscScalar *vals;
+    PetscCall(MatGetRow(A.W, row, &nc, &cols, &vals));
+    len[row - rstart] = (int)nc;
+    for (PetscInt k = 0; k < nc; ++k) {
+      col.push_back((int)cols[k]);
+      val.push_back(PetscRealPart(vals[k]));
+    }
+    PetscCall(MatRestoreRow(A.W, row, &nc, &cols, &vals));
+  }
+  const int m = (int)(2 * A.n_contacts);
+  std::vector<int> rc(size), rd(size, 0), nzc(size), nzd(size, 0);
+  const int my_rows = (int)len.size(), my_nz = (int)col.size();
+  PetscCallMPI(MPI_Gather(&my_rows, 1, MPI_INT, rc.data(), 1, MPI_INT, 0, comm));
+  PetscCallMPI(MPI_Gather(&my_nz, 1, MPI_INT, nzc.data(), 1, MPI_INT, 0, comm));
+  CsrMatrix M;
+  std::vector<int> all_len;
+  if (rank == 0) {
+    for (int k = 1; k < size; ++k) {
+      rd[k] = rd[k - 1] + rc[k - 1];
+      nzd[k] = nzd[k - 1] + nzc[k - 1];
+    }
+    all_len.resize(m);
+    M.m = M.n = m;
+    M.col.resize(nzd[size - 1] + nzc[size - 1]);
+    M.val.resize(M.col.size());
+  }
+  PetscCallMPI(MPI_Gatherv(len.data(), my_rows, MPI_INT, all_len.data(), rc.data(), rd.data(), MPI_INT, 0, comm));
+  PetscCallMPI(MPI_Gatherv(col.data(), my_nz, MPI_INT, M.col.data(), nzc.data(), nzd.data(), MPI_INT, 0, comm));
+  PetscCallMPI(MPI_Gatherv(val.data(), my_nz, MPI_DOUBLE, M.val.data(), nzc.data(), nzd.data(), MPI_DOUBLE, 0, comm));
+  std::string msg;
+  if (rank == 0) {
+    M.rowptr.assign(m + 1, 0);
+    for (int r = 0; r < m; ++r) M.rowptr[r + 1] = M.rowptr[r] + all_len[r];
+    f.spacedim = 2;
+    f.W = fclib_from_csr(M, -2);
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "nscd particle NCP: %d contacts, %s", (int)A.n_contacts,
+                  P.friction ? "Coulomb friction" : "frictionless (mu = 0)");
+    f.title = title && title[0] ? title : "nscd step NCP";
+    f.description = description && description[0] ? std::string(description) : std::string(buf);
+    f.math_info = "u = W r + q, W = H M^-1 H^T (2D disks and axis-aligned walls), q = H v0 + (gap/dt) e_N, "
+                  "components [N, T] per contact; /solution/r = the solver's impulses, /solution/u = W r + q";
+    msg = fclib_write_local(path, f, &sol);
+  }
+  int n_msg = (int)msg.size();
+  PetscCallMPI(MPI_Bcast(&n_msg, 1, MPI_INT, 0, comm));
+  msg.resize(n_msg);
+  if (n_msg > 0) PetscCallMPI(MPI_Bcast(&msg[0], n_msg, MPI_CHAR, 0, comm));
+  PetscCall(assembled_destroy(&A));
+  PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_WRITE, "NcpExportFclib: %s", msg.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd
