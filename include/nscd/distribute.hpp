@@ -70,6 +70,8 @@ struct DecomposeOptions {
   // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
   // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
   // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
+  // Applied by the sweep solvers (nlgs, jacobi, mixed) only: Exchanger::exchange() of any
+  // other solver just refreshes foreign rows and ghosts.
   // block-Jacobi overshoot that makes small dense packings diverge at p ~ 0.3 (200 disks
   // on 4 ranks, a cut along a particle layer); 0.9 cured every case seen.
   double boundary_omega = 0.9;

@@ -169,6 +169,7 @@ struct Distributed::Impl {
   PetscInt last_partition_step = 0;
   PartitionQuality quality;       // of the last graph partition
   double t_compute = 0;           // this rank's detection compute time of the step
+  const NcpProblem *relax_target = nullptr; // the problem whose sweeps get the boundary relaxation
   PetscInt pending_migrated = 0;
 
   ~Impl()
@@ -936,6 +937,10 @@ PetscErrorCode Distributed::detect(Simulation &sim, double range, double cell, D
       for (ContactRow &r : L->row) r.rn = r.rt = 0;
   if (s.has_rolling()) pp.tr.resize(pp.size(), 0.0);
   PetscCall(I.bcast_contacts(pp, nullptr, false));
+  {
+    const std::string &t = sim.solver.type;
+    I.relax_target = (t == "nlgs" || t == "jacobi" || t == "mixed") ? &sim.problem : nullptr;
+  }
   // Statistics.
   {
     const PetscInt own = sim.contacts.n_owned(), nf = pp.size() - pp.n_owned;
@@ -972,7 +977,9 @@ PetscErrorCode Distributed::assembled(Simulation &sim)
 PetscErrorCode Distributed::exchange(NcpProblem &P)
 {
   PetscFunctionBeginUser;
-  if (opt_.boundary_omega != 1.0) impl_->relax_boundary(P.c->pp, P.body.data(), opt_.boundary_omega);
+  // The relaxation belongs to the sweep solvers on the assembled problem; for anything
+  // else (e.g. apgd, or a work copy of the problem) exchange() only refreshes.
+  if (opt_.boundary_omega != 1.0 && &P == impl_->relax_target) impl_->relax_boundary(P.c->pp, P.body.data(), opt_.boundary_omega);
   PetscCall(impl_->bcast_contacts(P.c->pp, P.body.data(), true));
   PetscCall(impl_->bcast_ghosts(P));
   PetscFunctionReturn(0);
