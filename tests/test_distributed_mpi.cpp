@@ -179,13 +179,26 @@ PetscErrorCode WarmScene(const SceneParams &sp, double tol, Scene *s, ImpulseMem
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode RunPacking(const DecomposeOptions &dopt, PetscInt steps, const Scene &base, const ImpulseMemory &mem, double tol, StepCheck *chk)
+PetscErrorCode RunPacking(const DecomposeOptions &dopt, PetscInt steps, const Scene &base, const ImpulseMemory &mem, double tol, StepCheck *chk,
+                          bool shares = false)
 {
   PetscFunctionBeginUser;
   auto configure = [tol](Simulation &sim) { Configure(sim, tol); };
   Simulation sim, ref;
   sim.scene = base;
   ref.scene = base;
+  if (shares) {
+    // Each rank starts with an arbitrary share (every size-th particle), as after a restart.
+    int rank, size;
+    MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
+    MPI_Comm_size(PETSC_COMM_WORLD, &size);
+    Particles &p = sim.scene.p;
+    PetscInt keep = 0;
+    for (PetscInt k = 0; k < p.size(); ++k)
+      if (k % size == rank) p.copy(keep++, p, k);
+    p.resize(keep);
+    p.n_native = keep;
+  }
   sim.memory = mem;
   ref.memory = mem;
   sim.comm = PETSC_COMM_WORLD;
@@ -470,5 +483,33 @@ TEST(Distributed, SweepsEqualBlockJacobiEmulation)
       NSCD_EXPECT_ALL((PetscInt)all.size() == dist->stats().owned);
       NSCD_EXPECT_ALL(dev <= 1e-10 * rmax);
     }
+  }
+}
+
+// Setup from per-rank shares (restart) and rolling friction (three doubles per foreign row).
+TEST(Distributed, SharesAndRollingFrictionFollowOneRank)
+{
+  SceneParams sp;
+  sp.name = "shear";
+  sp.n = 200;
+  sp.dt = 0.02;
+  sp.aspect = 2.0;
+  sp.mu_roll = 0.05;
+  Scene base;
+  ImpulseMemory mem;
+  ASSERT_EQ(WarmScene(sp, 1e-8, &base, &mem), 0);
+  ASSERT_TRUE(base.has_rolling());
+  for (const char *type : {"orb", "metis"}) {
+    DecomposeOptions o;
+    o.type = type;
+    StepCheck chk;
+    ASSERT_EQ(RunPacking(o, 10, base, mem, 1e-8, &chk, true), 0);
+    PetscPrintf(PETSC_COMM_WORLD, "shares+rolling %-6s ranks %d: migrated %d, p max %.3f, %.0f B/sweep, max |x - x_1rank| %.2e\n", type, world_size(),
+                (int)chk.migrated, chk.p_max, chk.bytes, chk.max_dx);
+    NSCD_EXPECT_ALL(chk.ids_ok);
+    NSCD_EXPECT_ALL(chk.count_ok);
+    NSCD_EXPECT_ALL(chk.contacts_ok);
+    NSCD_EXPECT_ALL(chk.ref_contacts_ok);
+    NSCD_EXPECT_ALL(chk.max_dx < 1e-5);
   }
 }
