@@ -87,6 +87,10 @@ TEST(LocalSolve, ConeProjection)
   project_cone_2d(0.5, n, t);  // in the polar cone: to 0
   EXPECT_EQ(n, 0);
   EXPECT_EQ(t, 0);
+  n = -0.7; t = 0;
+  project_cone_2d(0.0, n, t);  // frictionless: the cone is the half-line n >= 0
+  EXPECT_EQ(n, 0);
+  EXPECT_NEAR(natural_residual2_2d(0.0, 0.0, 0.0, 0.3, 0.0), 0.0, 1e-30);  // open contact: no error
   n = 1; t = 2;
   project_cone_2d(0.5, n, t);  // onto the boundary t = mu n, orthogonally
   EXPECT_NEAR(t, 0.5 * n, 1e-15);

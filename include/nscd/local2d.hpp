@@ -94,7 +94,7 @@ inline ContactState solve_local_2d_diag(double iWnn, double iWtt, double un, dou
 inline void project_cone_2d(double mu, double &n, double &t)
 {
   const double at = std::abs(t);
-  if (at <= mu * n) return;
+  if (n >= 0 && at <= mu * n) return;
   if (mu * at <= -n) { n = 0; t = 0; return; }
   const double np = (mu * at + n) / (mu * mu + 1);
   t = (t > 0 ? 1 : -1) * mu * np;
