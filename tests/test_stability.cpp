@@ -1,0 +1,145 @@
+// Stability stress tests on one rank (issue 4, item 5; docs/stability.md): a deliberately
+// unstable iteration is reported as diverged, not converged; high friction keeps the
+// Coulomb cone; a tiny time step stays finite. One small dense packing is compressed once
+// and copied into every test.
+#include "nscd/scenes.hpp"
+#include "nscd/sim.hpp"
+#include "nscd_test.hpp"
+
+#include <cmath>
+
+using namespace nscd;
+
+namespace {
+
+// A small dense packing (150 disks, compressed frictionless under P = 0.25, mu = 0.5),
+// built once and relaxed by a few tight steps that remove the compression's overlaps
+// (as runs/stability/run.py does before its from-scratch solves).
+const Scene &small_packing()
+{
+  static Scene s;
+  static bool built = false;
+  if (!built) {
+    built = true;
+    SceneParams sp;
+    sp.name = "packing";
+    sp.n = 150;
+    sp.mu = 0.5;
+    sp.dt = 0.02;
+    sp.prep_steps = 1500;
+    Simulation sim;
+    if (SceneBuild(sp, &sim.scene) != 0) { ADD_FAILURE() << "SceneBuild(packing) failed"; return s; }
+    sim.solver.convergence = Convergence::Natural;
+    sim.solver.tol = 1e-6;
+    sim.solver.max_sweeps = 4000;
+    sim.solver.check_interval = 20;
+    if (sim.setup() != 0 || sim.run(8) != 0) ADD_FAILURE() << "relaxation failed";
+    s = sim.scene;
+  }
+  return s;
+}
+
+void set_friction(Scene &s, double mu)
+{
+  s.mat.mu_p = mu;
+  s.mat.mu_w = mu;
+  for (Wall &w : s.walls) w.mu = mu;
+}
+
+bool all_finite(const Simulation &sim)
+{
+  const Particles &p = sim.scene.p;
+  for (PetscInt k = 0; k < p.size(); ++k)
+    if (!std::isfinite(p.x[k] + p.y[k] + p.vx[k] + p.vy[k] + p.w[k])) return false;
+  for (const Wall &w : sim.scene.walls)
+    if (!std::isfinite(w.pos) || !std::isfinite(w.v_normal)) return false;
+  return std::isfinite(sim.kinetic_energy()) && std::isfinite(sim.last.max_penetration);
+}
+
+// Forces from scratch (no warm start, nothing moves) with the given solver.
+SolveStats solve_from_scratch(const char *type, double parallel_fraction, double omega = 1.0)
+{
+  Simulation sim;
+  sim.scene = small_packing();
+  sim.solver.type = type;
+  sim.solver.parallel_fraction = parallel_fraction;
+  sim.solver.omega = omega;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-4;
+  sim.solver.max_sweeps = 20000;
+  EXPECT_EQ(sim.setup(), 0);
+  sim.clear_impulses();
+  EXPECT_EQ(sim.solve_only(), 0);
+  return sim.last.solve;
+}
+
+} // namespace
+
+TEST(Stability, SequentialControlConverges)
+{
+  const SolveStats st = solve_from_scratch("nlgs", 0.0);
+  EXPECT_EQ(st.status, SolveStatus::Converged);
+  EXPECT_LE(st.error, 1e-4);
+}
+
+// Jacobi (every contact updated from the previous sweep's values) overshoots in a dense
+// packing: the error grows geometrically, and the driver must say so.
+TEST(Stability, JacobiOnDensePackingIsReportedDiverged)
+{
+  const SolveStats st = solve_from_scratch("jacobi", 0.0);
+  EXPECT_EQ(st.status, SolveStatus::Diverged) << "sweeps " << st.sweeps << " error " << st.error;
+  EXPECT_NE(st.status, SolveStatus::Converged);
+  EXPECT_LT(st.sweeps, 20000);  // stopped early, not at the cap
+}
+
+TEST(Stability, FullyParallelMixedIsReportedDiverged)
+{
+  const SolveStats st = solve_from_scratch("mixed", 1.0);
+  EXPECT_EQ(st.status, SolveStatus::Diverged) << "sweeps " << st.sweeps << " error " << st.error;
+}
+
+// Under-relaxation (omega = 0.5) stabilises the same fully parallel update.
+TEST(Stability, UnderRelaxedParallelConverges)
+{
+  const SolveStats st = solve_from_scratch("mixed", 1.0, 0.5);
+  EXPECT_EQ(st.status, SolveStatus::Converged) << "sweeps " << st.sweeps << " error " << st.error;
+}
+
+TEST(Stability, HighFrictionKeepsCoulombCone)
+{
+  Simulation sim;
+  sim.scene = small_packing();
+  set_friction(sim.scene, 10.0);
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-4;
+  sim.solver.max_sweeps = 20000;
+  sim.solver.check_interval = 10;
+  ASSERT_EQ(sim.setup(), 0);
+  sim.clear_impulses();
+  ASSERT_EQ(sim.run(3), 0);
+  EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged) << "error " << sim.last.solve.error;
+  EXPECT_LE(sim.last.max_coulomb, 1e-12);
+  EXPECT_TRUE(all_finite(sim));
+  EXPECT_LT(sim.last.max_penetration, 1e-3);
+  EXPECT_EQ(sim.n_diverged, 0);
+}
+
+TEST(Stability, TinyTimeStepStaysFinite)
+{
+  Simulation sim;
+  sim.scene = small_packing();
+  sim.scene.dt = 1e-5;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-4;
+  sim.solver.max_sweeps = 5000;
+  ASSERT_EQ(sim.setup(), 0);
+  ASSERT_EQ(sim.run(3), 0);
+  EXPECT_EQ(sim.steps_done, 3);
+  EXPECT_NE(sim.last.solve.status, SolveStatus::Diverged);
+  EXPECT_TRUE(std::isfinite(sim.last.solve.error));
+  EXPECT_TRUE(all_finite(sim));
+  // The compression left overlaps of ~1e-4 d; a step of 1e-5 may not remove them all, but
+  // must not make them grow.
+  EXPECT_LT(sim.last.max_penetration, 1e-2);
+  EXPECT_EQ(sim.n_diverged, 0);
+}
