@@ -1,21 +1,31 @@
 static const char help[] =
-  "nscd-bench: ns per contact update of the NLGS sweep on dense packings (one rank).\n"
+  "nscd-bench: ns per contact update of the NLGS sweep on dense packings, and the time of\n"
+  "the force calculation and of whole steps on 1..Np ranks (speedup, efficiency).\n"
   "\n"
   "Sample runs:\n"
   "  nscd-bench                                   (10^3 ... 10^6 disks, all orders)\n"
-  "  nscd-bench -cd_bench_sizes 1000,100000 -cd_bench_sweeps 50 -cd_bench_orders fixed\n";
+  "  nscd-bench -cd_bench_sizes 1000,100000 -cd_bench_sweeps 50 -cd_bench_orders fixed\n"
+  "  mpiexec -n 2 nscd-bench -cd_bench_sizes 10000,100000,1000000 -cd_bench_orders blocked -cd_bench_steps 3\n";
 
 // Description: builds one dense polydisperse packing by compression (-cd_n disks, the
-// packing scene), tiles it periodically in x to each requested size, detects its
-// contacts, and times -cd_bench_sweeps sweeps of the solver (no convergence checks
-// inside the timed loop). Prints one CSV line per size and order:
-//   disks, contacts, order, sweeps, seconds, ns_per_contact_update, error_after
-// The timed region is exactly the sweep loop (SolveStats::time_sweeps).
+// packing scene; every rank builds the same one), tiles it periodically in x to each
+// requested size, distributes it (on > 1 ranks: -cd_partition_type, default orb) and
+// runs -cd_bench_steps time steps of exactly -cd_bench_sweeps sweeps each (no
+// convergence checks inside the timed loop). Prints one CSV line per size and order:
+//   disks, contacts, ranks, order, sweeps, seconds, ns_per_contact_update, error_after,
+//   t_force, t_step, boundary_fraction
+// seconds: sweep loop of the last step (max over ranks); ns per update = that / (sweeps x
+// contacts) x ranks is the per-core cost; t_force: the whole solve of the last step
+// (sweeps, ghost updates, reductions; max over ranks); t_step: detect + assemble + solve
+// + integrate of the last step. Speedup S = T_1 / T_Np and efficiency S / Np follow from
+// two runs (runs/bench/efficiency.py).
 #include "nscd/app.hpp"
+#include "nscd/distribute.hpp"
 #include "nscd/scenes.hpp"
 #include "nscd/sim.hpp"
 
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -29,7 +39,7 @@ static PetscErrorCode Run()
   sp.n = 2000;
   sp.dt = 0.02;
   PetscCall(SceneParamsFromCommandLine(&sp));
-  PetscInt sizes[16] = {1000, 10000, 100000, 1000000}, nsizes = 16, sweeps = 20;
+  PetscInt sizes[16] = {1000, 10000, 100000, 1000000}, nsizes = 16, sweeps = 20, nsteps = 1;
   char orders_s[256] = "fixed,blocked,random", csv[PETSC_MAX_PATH_LEN] = "";
   PetscBool set;
   PetscCall(PetscOptionsGetIntArray(nullptr, nullptr, "-cd_bench_sizes", sizes, &nsizes, &set));
@@ -37,10 +47,13 @@ static PetscErrorCode Run()
   PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_bench_sweeps", &sweeps, nullptr));
   PetscCall(PetscOptionsGetString(nullptr, nullptr, "-cd_bench_orders", orders_s, sizeof(orders_s), nullptr));
   PetscCall(PetscOptionsGetString(nullptr, nullptr, "-cd_bench_csv", csv, sizeof(csv), nullptr));
+  PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_bench_steps", &nsteps, nullptr));
+  PetscCheck(nsteps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_bench_steps must be >= 1");
   PetscCheck(sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_bench_sweeps must be >= 1");
   PetscMPIInt size;
   PetscCallMPI(MPI_Comm_size(PETSC_COMM_WORLD, &size));
-  PetscCheck(size == 1, PETSC_COMM_WORLD, PETSC_ERR_SUP, "nscd-bench measures one core: run it on one rank");
+  DecomposeOptions dopt;
+  PetscCall(DecomposeOptionsFromCommandLine(&dopt));
   SolverOptions so;
   PetscCall(SolverOptionsFromCommandLine(&so));
 
@@ -63,7 +76,7 @@ static PetscErrorCode Run()
   }
   FILE *fp = nullptr;
   if (csv[0]) PetscCall(PetscFOpen(PETSC_COMM_WORLD, csv, "w", &fp));
-  const char *head = "disks,contacts,order,sweeps,seconds,ns_per_contact_update,error_after\n";
+  const char *head = "disks,contacts,ranks,order,sweeps,seconds,ns_per_contact_update,error_after,t_force,t_step,boundary_fraction\n";
   PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s", head));
   if (fp) PetscCall(PetscFPrintf(PETSC_COMM_WORLD, fp, "%s", head));
   for (PetscInt k = 0; k < nsizes; ++k) {
@@ -82,12 +95,17 @@ static PetscErrorCode Run()
       sim.solver.max_sweeps = sweeps;
       sim.solver.check_interval = sweeps + 1;  // no checks inside the timed loop
       PetscCall(sim.setup());
-      PetscCall(sim.solve_only());
+      std::unique_ptr<Distributed> dist;
+      if (size > 1) PetscCall(DistributedSetup(sim, dopt, &dist));
+      for (PetscInt st = 0; st < nsteps; ++st) PetscCall(sim.step());
       const SolveStats &st = sim.last.solve;
-      const double ns = 1e9 * st.time_sweeps / st.contact_updates;
-      char line[256];
-      PetscCall(PetscSNPrintf(line, sizeof(line), "%" PetscInt_FMT ",%" PetscInt_FMT ",%s,%" PetscInt_FMT ",%.4f,%.2f,%.3e\n", sim.scene.p.size(),
-                              sim.contacts.size(), ord.c_str(), st.sweeps, st.time_sweeps, ns, st.error));
+      double loc[3] = {st.time_sweeps, sim.last.t_solve, sim.last.t_detect + sim.last.t_assemble + sim.last.t_solve + sim.last.t_integrate}, mx[3];
+      PetscCallMPI(MPI_Allreduce(loc, mx, 3, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD));
+      const double ns = 1e9 * mx[0] * size / st.contact_updates;
+      const double p = dist ? dist->stats().boundary_fraction : 0.0;
+      char line[320];
+      PetscCall(PetscSNPrintf(line, sizeof(line), "%" PetscInt_FMT ",%" PetscInt_FMT ",%d,%s,%" PetscInt_FMT ",%.4f,%.2f,%.3e,%.4f,%.4f,%.4f\n", sim.scene.n_global,
+                              sim.last.contacts, size, ord.c_str(), st.sweeps, mx[0], ns, st.error, mx[1], mx[2], p));
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s", line));
       if (fp) PetscCall(PetscFPrintf(PETSC_COMM_WORLD, fp, "%s", line));
     }

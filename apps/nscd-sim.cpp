@@ -18,12 +18,14 @@ static const char help[] =
 #include "nscd/io.hpp"
 #include "nscd/measure.hpp"
 #include "nscd/app.hpp"
+#include "nscd/distribute.hpp"
 #include "nscd/scenes.hpp"
 #include "nscd/sim.hpp"
 
 #include <petscsys.h>
 
 #include <algorithm>
+#include <memory>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -127,11 +129,13 @@ PetscErrorCode Run()
   PetscCall(SceneParamsFromCommandLine(&sp));
   PetscCall(SolverOptionsFromCommandLine(&sim.solver));
   PetscCall(ReadRunOptions(&ro, &sim));
-  PetscCheck(size == 1, PETSC_COMM_WORLD, PETSC_ERR_SUP, "nscd-sim runs on one rank in this version; the distributed sweep is issue 3 (use mpiexec -n 1)");
+  DecomposeOptions dopt;
+  PetscCall(DecomposeOptionsFromCommandLine(&dopt));
   if (!ro.quiet) {
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", NSCD_GIT_REV, size));
     PetscCall(SceneParamsView(sp));
     PetscCall(SolverOptionsView(sim.solver));
+    if (size > 1) PetscCall(DecomposeOptionsView(dopt));
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  steps %" PetscInt_FMT " output '%s' every %" PetscInt_FMT " summary '%s' csv '%s' measure_every %" PetscInt_FMT " from_scratch %d\n",
                           ro.steps, ro.output, ro.output_every, ro.summary, ro.csv, ro.measure_every, (int)ro.from_scratch));
   }
@@ -157,6 +161,14 @@ PetscErrorCode Run()
   }
   t_build = MPI_Wtime() - t_build;
   PetscCall(sim.setup());
+  // Distribution (thesis 9.4.1): every rank built the same scene; keep this rank's share.
+  std::unique_ptr<Distributed> dist;
+  if (size > 1) {
+    PetscCall(DistributedSetup(sim, dopt, &dist));
+    if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "decomposition: %s\n", dist->describe().c_str()));
+  }
+  double d_max = 2 * sim.scene.p.max_radius();
+  PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &d_max, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD));
   StageEvents *ev;
   PetscCall(RegisterEvents(&ev));
   if (!ro.quiet)
@@ -171,7 +183,8 @@ PetscErrorCode Run()
   const std::vector<std::string> cols = {"step", "time", "contacts", "active", "sweeps", "status", "error", "error_siconos",
                                          "crit_local", "crit_global", "max_penetration", "max_coulomb", "kinetic_energy",
                                          "t_detect", "t_assemble", "t_solve", "t_integrate", "t_output", "mu_eff_stress",
-                                         "mu_eff_wall", "solid_fraction", "wall_top_y"};
+                                         "mu_eff_wall", "solid_fraction", "wall_top_y", "boundary_fraction", "contact_imbalance",
+                                         "time_imbalance", "sigma_T", "migrated", "bytes_per_sweep", "ghosts"};
   if (ro.csv[0]) PetscCall(log.open(ro.csv, cols, PETSC_COMM_WORLD));
   Averages avg;
   double t_output = 0, t_measure = 0;
@@ -214,7 +227,7 @@ PetscErrorCode Run()
           Coordination z = coordination(sim.scene, sim.contacts, PETSC_COMM_WORLD);
           Histogram fp = force_orientation(sim.scene, sim.contacts, PETSC_COMM_WORLD, 18);
           const double gd = shear_rate(prof, reg.ylo + 3, reg.yhi - 3);
-          const double I = inertial_number(gd, 2 * sim.scene.p.max_radius(), sim.scene.pressure, sim.scene.mat.rho);
+          const double I = inertial_number(gd, d_max, sim.scene.pressure, sim.scene.mat.rho);
           avg.add(prof, mu_s, nu, z.z, I, fp);
           avg.wall.add(wf);
         }
@@ -228,10 +241,13 @@ PetscErrorCode Run()
       const StepRecord &r = sim.last;
       double wall_top = NAN;
       for (const Wall &wl : sim.scene.walls) if (wl.axis == 1 && wl.side == -1) wall_top = wl.pos;
+      DecomposeStats ds;
+      if (dist) ds = dist->stats();
       PetscCall(log.row({(double)r.step, r.time, (double)r.contacts, (double)r.active, (double)r.solve.sweeps, (double)r.solve.status,
                          r.solve.error, r.solve.error_siconos, r.solve.crit_local, r.solve.crit_global, r.max_penetration,
                          r.max_coulomb, sim.kinetic_energy(), r.t_detect, r.t_assemble, r.t_solve, r.t_integrate, t_output, mu_s, mu_w,
-                         nu, wall_top}));
+                         nu, wall_top, ds.boundary_fraction, ds.contact_imbalance, ds.time_imbalance, ds.sigma_T,
+                         (double)ds.migrated, ds.bytes_per_sweep, (double)ds.ghosts}));
     }
     if (!ro.quiet && (k % std::max<PetscInt>(1, ro.steps / 10) == 0 || k + 1 == ro.steps))
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "step %6" PetscInt_FMT " t %9.3f contacts %7" PetscInt_FMT " sweeps %5" PetscInt_FMT " %-10s error %.2e pen %.2e mu_eff %.3f/%.3f\n",
@@ -260,6 +276,19 @@ PetscErrorCode Run()
     .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", t_output)
     .add("time_measure", t_measure).add("time_total", time_total).add("time_sweeps", sim.time_sweeps)
     .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", NSCD_GIT_REV);
+  if (dist) {
+    const DecomposeStats &ds = dist->stats();
+    JsonWriter d;
+    d.add("partition_type", dopt.type).add("boundary_fraction", ds.boundary_fraction).add("contact_imbalance", ds.contact_imbalance)
+      .add("time_imbalance", ds.time_imbalance).add("sigma_T", ds.sigma_T).add("migrated_last", (long long)ds.migrated)
+      .add("bytes_per_sweep", ds.bytes_per_sweep).add("ghosts", (long long)ds.ghosts).add("rebalances", (long long)ds.n_rebalance)
+      .add("repartitions", (long long)ds.n_repartition).add("describe", dist->describe());
+    js.add("partition", d);
+  } else {
+    JsonWriter d;
+    d.add("partition_type", "none").add("boundary_fraction", 0.0).add("contact_imbalance", 1.0).add("bytes_per_sweep", 0.0);
+    js.add("partition", d);
+  }
   if (avg.samples > 0) {
     JsonWriter m;
     m.add("samples", avg.samples).add("mu_eff_stress", avg.mu_stress / avg.samples).add("mu_eff_wall", avg.wall.mu_eff())
