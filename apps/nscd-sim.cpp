@@ -125,7 +125,6 @@ PetscErrorCode Run()
   SceneParams sp;
   RunOptions ro;
   Simulation sim;
-  sim.solver.convergence = Convergence::Global;
   PetscCall(SceneParamsFromCommandLine(&sp));
   PetscCall(SolverOptionsFromCommandLine(&sim.solver));
   PetscCall(ReadRunOptions(&ro, &sim));

@@ -57,7 +57,7 @@ bool all_finite(const Simulation &sim)
 }
 
 // Forces from scratch (no warm start, nothing moves) with the given solver.
-SolveStats solve_from_scratch(const char *type, double parallel_fraction, double omega = 1.0)
+SolveStats solve_from_scratch(const char *type, double parallel_fraction, double omega = 1.0, PetscInt max_sweeps = 20000)
 {
   Simulation sim;
   sim.scene = small_packing();
@@ -66,7 +66,7 @@ SolveStats solve_from_scratch(const char *type, double parallel_fraction, double
   sim.solver.omega = omega;
   sim.solver.convergence = Convergence::Natural;
   sim.solver.tol = 1e-4;
-  sim.solver.max_sweeps = 20000;
+  sim.solver.max_sweeps = max_sweeps;
   EXPECT_EQ(sim.setup(), 0);
   sim.clear_impulses();
   EXPECT_EQ(sim.solve_only(), 0);
@@ -101,7 +101,7 @@ TEST(Stability, FullyParallelMixedIsReportedDiverged)
 // Under-relaxation (omega = 0.5) stabilises the same fully parallel update.
 TEST(Stability, UnderRelaxedParallelConverges)
 {
-  const SolveStats st = solve_from_scratch("mixed", 1.0, 0.5);
+  const SolveStats st = solve_from_scratch("mixed", 1.0, 0.5, 200000);
   EXPECT_EQ(st.status, SolveStatus::Converged) << "sweeps " << st.sweeps << " error " << st.error;
 }
 

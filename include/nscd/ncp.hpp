@@ -49,13 +49,15 @@ const char *to_string(SolveStatus s);
 struct SolverOptions {
   std::string type = "nlgs";
   SweepOrder order = SweepOrder::Blocked;  // random order of spatial blocks: see docs/performance.md
-  Convergence convergence = Convergence::Global;
+  // Natural-map error by default: the thesis's criterion II can report convergence of a
+  // diverging iteration (docs/stability.md), so it is an option, not the default.
+  Convergence convergence = Convergence::Natural;
   double omega = 1.0;          // relaxation
-  double tol = 1e-6;           // natural-map error tolerance (convergence natural)
+  double tol = 1e-4;           // natural-map error tolerance (convergence natural)
   double alpha = 1e-6;         // thesis criteria I and II
-  PetscInt max_sweeps = 200;
+  PetscInt max_sweeps = 1000;
   PetscInt min_sweeps = 1;
-  PetscInt check_interval = 5; // sweeps between natural-map error evaluations
+  PetscInt check_interval = 10; // sweeps between natural-map error evaluations
   PetscInt block_size = 1024;  // contacts per block (order blocked)
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   std::uint64_t seed = 1;
