@@ -19,6 +19,7 @@ static const char help[] =
 #include "nscd/measure.hpp"
 #include "nscd/app.hpp"
 #include "nscd/distribute.hpp"
+#include "nscd/export.hpp"
 #include "nscd/scenes.hpp"
 #include "nscd/sim.hpp"
 
@@ -47,6 +48,8 @@ struct RunOptions {
   PetscBool from_scratch = PETSC_FALSE;
   PetscBool error_if_not_converged = PETSC_FALSE;
   PetscBool quiet = PETSC_FALSE;
+  char export_file[PETSC_MAX_PATH_LEN] = "";
+  PetscInt export_step = -1;  // -1: the last step
 };
 
 PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
@@ -66,6 +69,8 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(PetscOptionsBool("-cd_from_scratch", "Forget the impulses before every solve (forces from scratch)", "", o->from_scratch, &o->from_scratch, &set));
   PetscCall(PetscOptionsBool("-cd_error_if_not_converged", "Exit non-zero when a solve diverges or hits the sweep cap", "", o->error_if_not_converged, &o->error_if_not_converged, &set));
   PetscCall(PetscOptionsBool("-cd_quiet", "Print only the summary", "", o->quiet, &o->quiet, &set));
+  PetscCall(PetscOptionsString("-cd_export", "Write the NCP of one step (W, q, mu and the solution) as an FCLIB HDF5 file", "", o->export_file, o->export_file, sizeof(o->export_file), &set));
+  PetscCall(PetscOptionsInt("-cd_export_step", "Step whose NCP -cd_export writes (-1: the last)", "", o->export_step, &o->export_step, &set));
   PetscCall(PetscOptionsInt("-cd_sort_interval", "Steps between spatial re-sorts of the particles (0: never)", "", sim->sort_interval, &sim->sort_interval, &set));
   PetscCall(PetscOptionsReal("-cd_contact_margin", "Gap below which a pair is a contact, added to 2 v_max dt", "", sim->detect_opts.margin, &sim->detect_opts.margin, &set));
   PetscOptionsEnd();
@@ -203,6 +208,12 @@ PetscErrorCode Run()
     if (ro.from_scratch) sim.clear_impulses();
     PetscCall(sim.step());
     if (sim.last.solve.status != SolveStatus::Converged) ++not_converged;
+    if (ro.export_file[0] && (ro.export_step == sim.scene.step || (ro.export_step < 0 && k + 1 == ro.steps))) {
+      char title[128];
+      PetscCall(PetscSNPrintf(title, sizeof(title), "nscd %s step %" PetscInt_FMT, sim.scene.name.c_str(), sim.scene.step));
+      PetscCall(NcpExportFclib(sim.problem, ro.export_file, title));
+      if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "exported the NCP of step %" PetscInt_FMT " to %s\n", sim.scene.step, ro.export_file));
+    }
     if (sim.last.solve.status == SolveStatus::Diverged)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: the solve of step %" PetscInt_FMT " diverged (error %g after %" PetscInt_FMT " sweeps)\n",
                             sim.scene.step, sim.last.solve.error, sim.last.solve.sweeps));

@@ -48,5 +48,9 @@ if d["particles"] != 16 or d["steps"] != 3: print("FAIL: summary values", d["par
 print("ok: summary keys")
 PY
 h5dump -H "$T/c.h5" > /dev/null || { echo "FAIL: h5dump cannot read the snapshot"; fail=1; }
+# Export of a step's NCP in FCLIB format, solved again by nscd-solve from its stored solution.
+"$SIM" -cd_scene chain -cd_n 16 -cd_steps 2 -cd_export "$T/chain.hdf5" -cd_export_step 1 -cd_tol 1e-10 -cd_max_sweeps 100000 -cd_quiet > /dev/null 2>&1 || { echo "FAIL: export run"; fail=1; }
+h5dump -d /fclib_local/W/x "$T/chain.hdf5" > /dev/null || { echo "FAIL: exported file has no W"; fail=1; }
+"$B/nscd-solve" "$T/chain.hdf5" -cd_guess -cd_tol 1e-9 | grep -q '"sweeps": 0' || { echo "FAIL: the exported solution does not solve the exported problem"; fail=1; }
 rm -rf "$T"
 exit $fail
