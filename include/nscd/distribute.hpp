@@ -120,6 +120,7 @@ public:
   PetscErrorCode stepped(Simulation &sim) override;
   // Exchanger: the ghost update after every sweep.
   PetscErrorCode exchange(NcpProblem &prob) override;
+  void neighbor_ranks(std::vector<int> *ranks) const override;
 
   const DecomposeStats &stats() const { return stats_; }
   const DecomposeOptions &options() const { return opt_; }

@@ -86,6 +86,9 @@ public:
   // After a sweep: refresh foreign contacts' impulses, apply their velocity
   // contributions, refresh ghost bodies and walls.
   virtual PetscErrorCode exchange(NcpProblem &prob) = 0;
+  // The ranks whose contacts are coupled to this rank's (they share a body): used by
+  // the colored solver. Default: unknown (empty).
+  virtual void neighbor_ranks(std::vector<int> *ranks) const { ranks->clear(); }
 };
 
 class NcpProblem {

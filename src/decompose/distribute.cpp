@@ -974,6 +974,14 @@ PetscErrorCode Distributed::assembled(Simulation &sim)
   PetscFunctionReturn(0);
 }
 
+void Distributed::neighbor_ranks(std::vector<int> *ranks) const
+{
+  ranks->assign(impl_->ghost_owner.begin(), impl_->ghost_owner.end());
+  ranks->insert(ranks->end(), impl_->foreign_owner.begin(), impl_->foreign_owner.end());
+  std::sort(ranks->begin(), ranks->end());
+  ranks->erase(std::unique(ranks->begin(), ranks->end()), ranks->end());
+}
+
 PetscErrorCode Distributed::exchange(NcpProblem &P)
 {
   PetscFunctionBeginUser;

@@ -168,7 +168,7 @@ struct SweepState {
   Rng rng{1};
 };
 
-enum class Variant { NLGS, Jacobi, Mixed };
+enum class Variant { NLGS, Jacobi, Mixed, Colored };
 
 template <bool Friction, bool Rolling, bool Track>
 void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &S, SweepAcc &acc)
@@ -283,6 +283,58 @@ PetscErrorCode final_error(NcpProblem &P, SolveStats *st)
   PetscFunctionReturn(0);
 }
 
+// Colored (multicolour block Gauss-Seidel across ranks): the ranks are coloured so that
+// no two ranks with coupled contacts share a colour (greedy, in rank order, on the
+// symmetrised neighbour graph gathered on every rank); a sweep runs one phase per colour,
+// in which only the ranks of that colour sweep their contacts, each phase followed by
+// the ghost update. No contact is then updated from a neighbour's stale values: the
+// iteration is a Gauss-Seidel sweep in a block order, so its sweep count does not grow
+// with the rank count (walls shared by several ranks are the exception: their
+// velocity is summed per phase). Without neighbour information every rank is its own
+// colour (sequential across ranks).
+PetscErrorCode rank_colors(NcpProblem &P, int *color, int *ncolors)
+{
+  PetscMPIInt size, rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(P.comm, &size));
+  PetscCallMPI(MPI_Comm_rank(P.comm, &rank));
+  *color = 0;
+  *ncolors = 1;
+  if (size == 1) PetscFunctionReturn(0);
+  std::vector<int> nb;
+  if (P.exchanger) P.exchanger->neighbor_ranks(&nb);
+  int known = P.exchanger ? 1 : 0, allknown = 0;
+  PetscCallMPI(MPI_Allreduce(&known, &allknown, 1, MPI_INT, MPI_MIN, P.comm));
+  if (!allknown) {
+    *color = rank;
+    *ncolors = size;
+    PetscFunctionReturn(0);
+  }
+  int n = (int)nb.size();
+  std::vector<int> cnt(size), off(size + 1, 0);
+  PetscCallMPI(MPI_Allgather(&n, 1, MPI_INT, cnt.data(), 1, MPI_INT, P.comm));
+  for (int r = 0; r < size; ++r) off[r + 1] = off[r] + cnt[r];
+  std::vector<int> all(off[size]);
+  PetscCallMPI(MPI_Allgatherv(nb.data(), n, MPI_INT, all.data(), cnt.data(), off.data(), MPI_INT, P.comm));
+  std::vector<std::vector<int>> adj(size);
+  for (int r = 0; r < size; ++r)
+    for (int k = off[r]; k < off[r + 1]; ++k)
+      if (all[k] != r) { adj[r].push_back(all[k]); adj[all[k]].push_back(r); }
+  std::vector<int> col(size, -1);
+  int nc = 1;
+  for (int r = 0; r < size; ++r) {
+    std::vector<char> used(size + 1, 0);
+    for (int q : adj[r]) if (col[q] >= 0) used[col[q]] = 1;
+    int c = 0;
+    while (used[c]) ++c;
+    col[r] = c;
+    nc = std::max(nc, c + 1);
+  }
+  *color = col[rank];
+  *ncolors = nc;
+  PetscFunctionReturn(0);
+}
+
 // The shared driver: sweeps, exchange, convergence test, divergence detection.
 PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStats *st)
 {
@@ -312,6 +364,8 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
   SweepFn sweep = pick_sweep(P.friction, P.rolling, track);
   SweepAcc acc;
   acc.alpha = o.alpha;
+  int my_color = 0, ncolors = 1;
+  if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
   double ravg_prev = -1, ravg_first = -1, err_min = PETSC_MAX_REAL;
   double n_owned_glob = 0;
   {
@@ -326,15 +380,28 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
   for (it = 1; it <= o.max_sweeps; ++it) {
     acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
     acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
-    const double t0 = MPI_Wtime();
-    sweep(P, o, var, S, acc);
-    const double t1 = MPI_Wtime();
-    st->time_sweeps += t1 - t0;
-    st->contact_updates += n_owned_glob;
-    if (size > 1) {
-      PetscCall(sync_walls(P));
-      if (P.exchanger) PetscCall(P.exchanger->exchange(P));
+    double t0 = MPI_Wtime(), t1 = t0;
+    if (var == Variant::Colored) {
+      for (int c = 0; c < ncolors; ++c) {
+        const double ta = MPI_Wtime();
+        if (c == my_color) sweep(P, o, Variant::NLGS, S, acc);
+        st->time_sweeps += MPI_Wtime() - ta;
+        if (size > 1) {
+          PetscCall(sync_walls(P));
+          if (P.exchanger) PetscCall(P.exchanger->exchange(P));
+        }
+      }
+      t1 = MPI_Wtime();
+    } else {
+      sweep(P, o, var, S, acc);
+      t1 = MPI_Wtime();
+      st->time_sweeps += t1 - t0;
+      if (size > 1) {
+        PetscCall(sync_walls(P));
+        if (P.exchanger) PetscCall(P.exchanger->exchange(P));
+      }
     }
+    st->contact_updates += n_owned_glob;
     bool converged = false, diverged = false;
     if (track) {
       double l[4] = {acc.sum_abs, acc.n, acc.fail1, acc.fail2}, g[4];
@@ -385,6 +452,7 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
 PetscErrorCode SolveNLGS(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::NLGS, st); }
 PetscErrorCode SolveJacobi(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::Jacobi, st); }
 PetscErrorCode SolveMixed(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::Mixed, st); }
+PetscErrorCode SolveColored(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::Colored, st); }
 
 } // namespace
 
@@ -407,6 +475,7 @@ PetscErrorCode NcpRegisterAll()
   PetscCall(NcpRegister("nlgs", SolveNLGS));
   PetscCall(NcpRegister("jacobi", SolveJacobi));
   PetscCall(NcpRegister("mixed", SolveMixed));
+  PetscCall(NcpRegister("colored", SolveColored));
   PetscCall(NcpRegister("apgd", NcpSolveAPGD));
   PetscFunctionReturn(0);
 }
