@@ -6,6 +6,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 here = os.path.dirname(os.path.abspath(__file__))
 rows = list(csv.DictReader(open(os.path.join(here, "iteration_growth.csv"))))
+# The model N_I(Np)/N_I(1) = 1 / (1 - p (1 - 1/1.53)), with the thesis's p = (Np - 1)/n for
+# the chain (one diameter per internal boundary) and the measured p elsewhere.
+for r in rows:
+    p = (int(r["np"]) - 1) / int(r["n"]) if r["case"] == "chain" else float(r["boundary_fraction"])
+    r["model"] = str(1.0 / (1.0 - p * (1.0 - 1.0 / 1.53)))
 keys = []
 for r in rows:
     k = (r["case"], r["n"], r["partition"])
