@@ -145,6 +145,7 @@ PetscErrorCode Run()
   }
   // 2. Scene.
   double t_build = MPI_Wtime();
+  if (ro.load[0]) sp.prep_steps = 0;  // the geometry comes from the file: skip the compression
   PetscCall(SceneBuild(sp, &sim.scene));
   if (ro.load[0]) {
     WarmStart warm;
