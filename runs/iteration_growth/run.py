@@ -15,6 +15,8 @@ import argparse, csv, json, os, subprocess, sys, tempfile
 ap = argparse.ArgumentParser()
 ap.add_argument("--build", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "../../build"))
 ap.add_argument("--quick", action="store_true", help="small sizes only (a few minutes)")
+ap.add_argument("--cases", default="chain,lattice,packing", help="comma-separated subset")
+ap.add_argument("--append", action="store_true", help="append to iteration_growth.csv")
 args = ap.parse_args()
 sim = os.path.join(args.build, "nscd-sim")
 env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
@@ -33,24 +35,32 @@ def run(np_, opts):
         return json.load(open(f.name))
 
 cases = []
-chain_n = [64, 128] if args.quick else [64, 128, 256]
+chain_n = [64] if args.quick else [64, 128]
 for n in chain_n:
     cases.append(("chain", n, "orb", ["-cd_scene", "chain", "-cd_n", str(n), "-cd_tol", "1e-4"]))
 lat = [256] if args.quick else [256, 1024]
 for n in lat:
     cases.append(("lattice", n, "orb", ["-cd_scene", "lattice", "-cd_n", str(n), "-cd_mu", "0", "-cd_tol", "1e-6"]))
-if not args.quick:
+if not args.quick and "packing" in args.cases:
+    # One packing, built and relaxed once on one rank, then loaded by every run.
+    base = os.path.join(tempfile.gettempdir(), "nscd_ig_packing")
+    subprocess.run([sim, "-cd_scene", "packing", "-cd_n", "1000", "-cd_steps", "10", "-cd_tol", "1e-5", "-cd_max_sweeps", "20000",
+                    "-cd_output", base, "-cd_quiet"], capture_output=True, env=env, check=True)
     for part in ("orb", "metis"):
-        cases.append(("packing", 1000, part, ["-cd_scene", "packing", "-cd_n", "1000", "-cd_from_scratch", "-cd_tol", "1e-3"]))
+        cases.append(("packing", 1000, part, ["-cd_scene", "packing", "-cd_n", "1000", "-cd_load", base + ".h5", "-cd_from_scratch", "-cd_tol", "1e-3"]))
 nps = [1, 2, 3, 4, 6, 8, 12, 16] if args.quick else [1, 2, 3, 4, 6, 8, 12, 16, 24, 32]
 
-out = open(os.path.join(here, "iteration_growth.csv"), "w", newline="")
+cases = [c for c in cases if c[0] in args.cases.split(",")]
+out = open(os.path.join(here, "iteration_growth.csv"), "a" if args.append else "w", newline="")
 w = csv.writer(out)
-w.writerow(["case", "n", "np", "partition", "boundary_fraction", "sweeps", "ratio", "model", "status", "error"])
+if not args.append:
+    w.writerow(["case", "n", "np", "partition", "boundary_fraction", "sweeps", "ratio", "model", "status", "error"])
 for name, n, part, opts in cases:
     base = None
     for np_ in nps:
         if name == "chain" and np_ > n // 4:
+            continue
+        if name == "packing" and np_ > 16:
             continue
         d = run(np_, opts + ["-cd_partition_type", part])
         if d is None:
