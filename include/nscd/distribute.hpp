@@ -70,11 +70,14 @@ struct DecomposeOptions {
   // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
   // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
   // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
-  // Applied by the sweep solvers (nlgs, jacobi, mixed) only: Exchanger::exchange() of any
-  // other solver just refreshes foreign rows and ghosts.
-  // block-Jacobi overshoot that makes small dense packings diverge at p ~ 0.3 (200 disks
-  // on 4 ranks, a cut along a particle layer); 0.9 cured every case seen.
-  double boundary_omega = 0.9;
+  // block-Jacobi overshoot that makes dense packings diverge or stall: 200 disks on 4
+  // ranks diverged at 1.0 (a cut along a particle layer); a 1000-disk packing on 8 ORB
+  // ranks (p = 0.24) stalls at natural-map error 3e-3..8e-2 for 20 000 sweeps with 0.9
+  // and converges in 670 sweeps with 0.5 (one rank: 590). 0.5 costs +6% sweeps on the
+  // chain and +8% on the lattice at 4 ranks (docs/results.md). Applied by the sweep
+  // solvers (nlgs, jacobi, mixed) only: Exchanger::exchange() of any other solver just
+  // refreshes foreign rows and ghosts; `colored` needs none.
+  double boundary_omega = 0.5;
 };
 PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o);
 PetscErrorCode DecomposeOptionsView(const DecomposeOptions &o);

@@ -9,6 +9,10 @@ case, n, np, partition, boundary_fraction p, sweeps, ratio to Np = 1, model) and
 plotted by plot.py. The model is D = D_p p + D_s (1 - p) with D_s / D_p = 1.53, i.e.
 N_I(Np) / N_I(1) = 1 / (1 - p (1 - 1/1.53)).
 
+The committed figures were measured with -cd_boundary_omega 0.9 (then the default; the
+default is now 0.5, which converges where 0.9 stalls on dense packings at 8 ranks, at
++6-8% sweeps on the chain and lattice), so the recipe sets 0.9 explicitly.
+
 Usage: run.py [--quick] [--build DIR]"""
 import argparse, csv, json, os, subprocess, sys, tempfile
 
@@ -27,7 +31,7 @@ def run(np_, opts):
     with tempfile.NamedTemporaryFile(suffix=".json") as f:
         cmd = ["mpiexec", "-n", str(np_), "--oversubscribe", sim, "-cd_steps", "1", "-cd_quiet",
                "-cd_nlgs_order", "random", "-cd_convergence", "natural", "-cd_max_sweeps", "2000000",
-               "-cd_check_interval", "10", "-cd_summary", f.name] + opts
+               "-cd_check_interval", "10", "-cd_boundary_omega", "0.9", "-cd_summary", f.name] + opts
         r = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if r.returncode != 0:
             print("FAILED:", " ".join(cmd), r.stdout[-500:], r.stderr[-500:], file=sys.stderr)
