@@ -120,6 +120,9 @@ public:
   // Global natural-map error: returns ||F||^2, ||R||^2, ||u||^2 over owned contacts.
   PetscErrorCode residual(double *F2, double *R2, double *u2) const;
   PetscInt n_owned() const { return c->n_owned(); }
+  // A work copy for operator applications (free velocities, power iterations): the
+  // bodies, walls, flags and exchanger of this problem over the contact copy *c.
+  void work_copy(NcpProblem *Z, Contacts *c) const;
   // The owned impulses as a distributed Vec on `layout` (block size 2), a copy.
   PetscErrorCode impulses(Vec *R) const;
 };

@@ -27,17 +27,7 @@ PetscErrorCode free_velocity(const NcpProblem &P, PetscMPIInt size, std::vector<
   PetscFunctionBeginUser;
   Contacts C = *P.c;
   NcpProblem Z;
-  Z.comm = P.comm;
-  Z.body = P.body;
-  Z.n_native = P.n_native;
-  Z.wall = P.wall;
-  Z.wall_dv.assign(P.wall.size(), 0.0);
-  Z.c = &C;
-  Z.mu_p = P.mu_p;
-  Z.mu_r = P.mu_r;
-  Z.friction = P.friction;
-  Z.rolling = P.rolling;
-  Z.exchanger = P.exchanger;
+  P.work_copy(&Z, &C);
   // Owned rows here; foreign rows come back with the exchange (their owners' values, 0).
   for (PetscInt k = 0; k < C.pp.n_owned; ++k) {
     ContactRow &r = C.pp.row[k];

@@ -129,15 +129,7 @@ PetscErrorCode estimate_lambda_max(NcpProblem &P, PetscInt its, PetscMPIInt size
   for (ContactList *L : {&C.pp, &C.pw})
     for (ContactRow &k : L->row) k.bias = 0;
   NcpProblem Z;
-  Z.comm = P.comm;
-  Z.body = P.body;
-  Z.n_native = P.n_native;
-  Z.wall = P.wall;
-  Z.wall_dv.assign(P.wall.size(), 0.0);
-  Z.c = &C;
-  Z.mu_p = P.mu_p;
-  Z.friction = P.friction;
-  Z.exchanger = P.exchanger;
+  P.work_copy(&Z, &C);
   Rows R(Z);
   const PetscInt n = R.n();
   // Start vector from the contact keys (when present), so that L, and with it every

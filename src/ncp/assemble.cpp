@@ -138,6 +138,21 @@ PetscErrorCode NcpProblem::assemble(const Scene &s, Contacts &cs, MPI_Comm cm)
 
 NcpProblem::~NcpProblem() { PetscLayoutDestroy(&layout); }
 
+void NcpProblem::work_copy(NcpProblem *Z, Contacts *cs) const
+{
+  Z->comm = comm;
+  Z->body = body;
+  Z->n_native = n_native;
+  Z->wall = wall;
+  Z->wall_dv.assign(wall.size(), 0.0);
+  Z->c = cs;
+  Z->mu_p = mu_p;
+  Z->mu_r = mu_r;
+  Z->friction = friction;
+  Z->rolling = rolling;
+  Z->exchanger = exchanger;
+}
+
 PetscErrorCode NcpProblem::impulses(Vec *R) const
 {
   PetscInt n, N;
