@@ -751,18 +751,15 @@ bool invert_block(PetscInt d, const double *A, double *Ai)
 // lambda_max; the margin covers the power iteration's underestimate and the cone. (A
 // fixed 0.5 diverges on the boxes stack, lambda_max = 5.2, and 1.5/lambda converged on
 // every test problem where Jacobi converges at all.)
-PetscErrorCode jacobi_default_omega(const LocalOp &op, PetscInt its, double *omega)
+// lambda_max of W (Di null) or of D^-1 W (Di: the inverted diagonal blocks) by power
+// iteration from a deterministic start; v is a work buffer of op.
+PetscErrorCode power_lambda_max(const LocalOp &op, LocalOp::Buf &v, PetscInt its, const double *Di, double *lambda)
 {
   PetscFunctionBeginUser;
   const PetscInt d = op.d, nb = op.nb, n = op.nown;
-  std::vector<double> Di(nb * d * d, 0.0), w(n);
-  for (PetscInt c = 0; c < nb; ++c)
-    if (!invert_block(d, &op.diag[c * d * d], &Di[c * d * d]))
-      for (PetscInt a = 0; a < d; ++a) Di[c * d * d + a * d + a] = 0;
-  LocalOp::Buf v;
-  PetscCall(op.make(v));
+  std::vector<double> w(n);
   for (PetscInt k = 0; k < n; ++k) v.a[k] = 1.0 + 0.1 * ((k % 7) - 3);
-  double lambda = 0;
+  *lambda = 0;
   for (PetscInt it = 0; it < std::max<PetscInt>(1, its); ++it) {
     double loc = 0, nrm;
     for (PetscInt k = 0; k < n; ++k) loc += v.a[k] * v.a[k];
@@ -775,14 +772,32 @@ PetscErrorCode jacobi_default_omega(const LocalOp &op, PetscInt its, double *ome
     loc = 0;
     for (PetscInt c = 0; c < nb; ++c)
       for (PetscInt a = 0; a < d; ++a) {
-        double s = 0;
-        for (PetscInt b = 0; b < d; ++b) s += Di[c * d * d + a * d + b] * w[c * d + b];
-        v.a[c * d + a] = s;
-        loc += s * s;
+        double x = w[c * d + a];
+        if (Di) {
+          x = 0;
+          for (PetscInt b = 0; b < d; ++b) x += Di[c * d * d + a * d + b] * w[c * d + b];
+        }
+        v.a[c * d + a] = x;
+        loc += x * x;
       }
     PetscCallMPI(MPI_Allreduce(&loc, &nrm, 1, MPI_DOUBLE, MPI_SUM, op.comm));
-    lambda = std::sqrt(nrm);
+    *lambda = std::sqrt(nrm);
   }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode jacobi_default_omega(const LocalOp &op, PetscInt its, double *omega)
+{
+  PetscFunctionBeginUser;
+  const PetscInt d = op.d, nb = op.nb, n = op.nown;
+  std::vector<double> Di(nb * d * d, 0.0), w(n);
+  for (PetscInt c = 0; c < nb; ++c)
+    if (!invert_block(d, &op.diag[c * d * d], &Di[c * d * d]))
+      for (PetscInt a = 0; a < d; ++a) Di[c * d * d + a * d + a] = 0;
+  LocalOp::Buf v;
+  PetscCall(op.make(v));
+  double lambda = 0;
+  PetscCall(power_lambda_max(op, v, its, Di.data(), &lambda));
   PetscCall(LocalOp::free(v));
   *omega = lambda > 0 && std::isfinite(lambda) ? std::min(1.0, 1.5 / lambda) : 0.5;
   PetscFunctionReturn(0);
@@ -918,25 +933,7 @@ PetscErrorCode solve_apgd(const AssembledProblem &P, const AssembledSolveSetting
   const PetscInt d = op.d, nb = op.nb, n = op.nown;
   // L ~ lambda_max(W) by power iteration from a deterministic start.
   double L = 0;
-  {
-    for (PetscInt k = 0; k < n; ++k) v.a[k] = 1.0 + 0.1 * ((k % 7) - 3);
-    std::vector<double> w(n);
-    for (PetscInt it = 0; it < std::max<PetscInt>(1, s.power_its); ++it) {
-      double loc = 0, nrm;
-      for (PetscInt k = 0; k < n; ++k) loc += v.a[k] * v.a[k];
-      PetscCallMPI(MPI_Allreduce(&loc, &nrm, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-      nrm = std::sqrt(nrm);
-      if (!(nrm > 0)) break;
-      for (PetscInt k = 0; k < n; ++k) v.a[k] /= nrm;
-      PetscCall(op.exchange(v));
-      op.apply(v.a.data(), w.data(), false);
-      loc = 0;
-      for (PetscInt k = 0; k < n; ++k) loc += w[k] * w[k];
-      PetscCallMPI(MPI_Allreduce(&loc, &nrm, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-      L = std::sqrt(nrm);
-      std::copy(w.begin(), w.end(), v.a.begin());
-    }
-  }
+  PetscCall(power_lambda_max(op, v, s.power_its, nullptr, &L));
   PetscCheck(L > 0 && std::isfinite(L), P.comm, PETSC_ERR_NOT_CONVERGED, "apgd: power iteration gave L = %g", L);
   L *= 1.05;
   const double t = 1.0 / L;
