@@ -789,8 +789,8 @@ PetscErrorCode power_lambda_max(const LocalOp &op, LocalOp::Buf &v, PetscInt its
 PetscErrorCode jacobi_default_omega(const LocalOp &op, PetscInt its, double *omega)
 {
   PetscFunctionBeginUser;
-  const PetscInt d = op.d, nb = op.nb, n = op.nown;
-  std::vector<double> Di(nb * d * d, 0.0), w(n);
+  const PetscInt d = op.d, nb = op.nb;
+  std::vector<double> Di(nb * d * d, 0.0);
   for (PetscInt c = 0; c < nb; ++c)
     if (!invert_block(d, &op.diag[c * d * d], &Di[c * d * d]))
       for (PetscInt a = 0; a < d; ++a) Di[c * d * d + a * d + a] = 0;
