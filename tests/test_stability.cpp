@@ -57,11 +57,14 @@ bool all_finite(const Simulation &sim)
 }
 
 // Forces from scratch (no warm start, nothing moves) with the given solver.
-SolveStats solve_from_scratch(const char *type, double parallel_fraction, double omega = 1.0, PetscInt max_sweeps = 20000)
+SolveStats solve_from_scratch(const char *type, double parallel_fraction, double omega = 1.0, PetscInt max_sweeps = 20000,
+                              MixedPhase phase = MixedPhase::Start, bool redraw = false)
 {
   Simulation sim;
   sim.scene = small_packing();
   sim.solver.type = type;
+  sim.solver.mixed_phase = phase;
+  sim.solver.mixed_redraw = redraw ? PETSC_TRUE : PETSC_FALSE;
   sim.solver.parallel_fraction = parallel_fraction;
   sim.solver.omega = omega;
   sim.solver.convergence = Convergence::Natural;
@@ -100,6 +103,24 @@ TEST(Stability, FullyParallelMixedIsReportedDiverged)
 
 // A diverged step must not move anything: the scene keeps its state from before the step
 // (no garbage velocities integrated), the warm start is forgotten, run() stops there.
+// Thesis 9.3.2 (Fig. 9.2a): p_c ~ 0.65. Where it lies depends on the schedule of the
+// parallel set (docs/stability.md): a set drawn once per solve and solved from the sweep's
+// start values (the domain-interface analogue) fails already at small p; a set redrawn
+// every sweep and solved inline in the random order, or after the sequential contacts,
+// converges at p = 0.5 and still fails at p = 1.
+TEST(Stability, MixedCriticalFractionDependsOnTheSchedule)
+{
+  const SolveStats fixed_start = solve_from_scratch("mixed", 0.5);
+  EXPECT_EQ(fixed_start.status, SolveStatus::Diverged) << "sweeps " << fixed_start.sweeps;
+  for (MixedPhase ph : {MixedPhase::Inline, MixedPhase::End}) {
+    const SolveStats ok = solve_from_scratch("mixed", 0.5, 1.0, 20000, ph, true);
+    EXPECT_EQ(ok.status, SolveStatus::Converged) << "phase " << (int)ph << " sweeps " << ok.sweeps << " error " << ok.error;
+    EXPECT_LE(ok.error, 1e-4);
+    const SolveStats bad = solve_from_scratch("mixed", 1.0, 1.0, 20000, ph, true);
+    EXPECT_EQ(bad.status, SolveStatus::Diverged) << "phase " << (int)ph << " sweeps " << bad.sweeps;
+  }
+}
+
 TEST(Stability, DivergedStepLeavesTheSceneAsItWas)
 {
   Simulation sim;

@@ -44,6 +44,13 @@ struct WallRow {
 enum class Convergence : int { Natural = 0, Local = 1, Global = 2 };
 enum class SweepOrder : int { Random = 0, Fixed = 1, Blocked = 2 };
 enum class SolveStatus : int { Converged = 0, MaxSweeps = 1, Diverged = 2 };
+// When, within a sweep of the mixed update, the parallel contacts are solved (their new
+// values are always applied at the end of the sweep): start: from the sweep's start
+// values, before the sequential ones (a domain interface: both sides see each other's
+// old values); inline: at their place in the random order, from the newest values;
+// end: after the sequential ones, from their new values (only parallel-parallel pairs
+// see old values).
+enum class MixedPhase : int { Start = 0, Inline = 1, End = 2 };
 const char *to_string(SolveStatus s);
 
 struct SolverOptions {
@@ -60,6 +67,8 @@ struct SolverOptions {
   PetscInt check_interval = 10; // sweeps between natural-map error evaluations
   PetscInt block_size = 1024;  // contacts per block (order blocked)
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
+  MixedPhase mixed_phase = MixedPhase::Start;
+  PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
   std::uint64_t seed = 1;
   double divergence_factor = 1e6;  // error above factor * its minimum -> diverged
   PetscBool monitor = PETSC_FALSE;
@@ -139,6 +148,9 @@ extern PetscFunctionList NcpList;
 // Helpers of the shared driver (solve.cpp) for solvers in other files.
 // Sets st->error and st->error_siconos from the natural-map residual (collective).
 PetscErrorCode NcpFinalError(NcpProblem &prob, SolveStats *st);
+// *n_glob = contacts owned over all ranks; when 0, st->status is set to Converged (nothing
+// to solve). Collective.
+PetscErrorCode NcpCountRows(NcpProblem &prob, SolveStats *st, double *n_glob);
 // Sums the walls' velocity changes of this iteration (P.wall_dv) over the ranks and
 // clears wall_dv (walls are shared by all ranks). Collective.
 PetscErrorCode NcpSyncWalls(NcpProblem &prob);

@@ -19,22 +19,25 @@ import matplotlib.pyplot as plt  # noqa: E402
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
+SCHEDULES = ['fixed/start', 'redrawn/start', 'redrawn/inline', 'redrawn/end']
+
+
 def pc_vs_z(rows):
-    out = {'mixed': [], 'mixed-redraw': []}
+    out = {k: [] for k in SCHEDULES}
     pcz = [r for r in rows if r['group'] == 'pcz']
     for s in sorted(set(int(r['snapshot_step']) for r in pcz)):
         rs = [r for r in pcz if int(r['snapshot_step']) == s]
-        z = [float(r['Z']) for r in rs if r['solver'] == 'mixed' and float(r['p']) == 0 and r['Z']]
+        z = [float(r['Z']) for r in rs if float(r['p']) == 0 and r['Z']]
         if not z:
             continue
-        for solver in out:
+        for sched in out:
             pc = None
-            for r in sorted([r for r in rs if r['solver'] == solver], key=lambda r: float(r['p'])):
+            for r in sorted([r for r in rs if r.get('schedule') == sched], key=lambda r: float(r['p'])):
                 if r['status'] != 'converged':
                     break
                 pc = float(r['p'])
             if pc is not None:
-                out[solver].append((z[0], pc, s))
+                out[sched].append((z[0], pc, s))
     return out
 
 
@@ -52,7 +55,7 @@ def main():
         if r['variant'] not in variants:
             variants.append(r['variant'])
     # Seeds only repeat the first row; "mu0 exact" only shows the residual bug (docs/stability.md).
-    shown = [v for v in variants if 'seed' not in v and 'exact' not in v]
+    shown = [v for v in variants if 'seed' not in v and 'exact' not in v and not v.startswith('n1000 mu0.5 redrawn')]
     cmap = plt.get_cmap('tab10')
     for k, v in enumerate(shown):
         rs = sorted([r for r in mixed if r['variant'] == v], key=lambda r: float(r['p']))
@@ -84,9 +87,11 @@ def main():
     ax.grid(alpha=0.3, which='both')
 
     pcs = pc_vs_z(rows)
-    for solver, lab, m in [('mixed', 'solver "mixed" (set fixed per solve)', 'o'),
-                           ('mixed-redraw', 'parallel set redrawn every sweep', 's')]:
-        pts = sorted(pcs[solver])
+    for sched, lab, m in [('fixed/start', 'set fixed per solve, solved at sweep start', 'o'),
+                          ('redrawn/start', 'redrawn every sweep, solved at sweep start', 's'),
+                          ('redrawn/inline', 'redrawn every sweep, solved inline', 'D'),
+                          ('redrawn/end', 'redrawn every sweep, solved after the sequential ones', 'v')]:
+        pts = sorted(pcs[sched])
         if pts:
             bx.plot([p[0] for p in pts], [p[1] for p in pts], '-' + m, label=lab)
     bx.axhline(0.65, color='grey', ls=':', lw=1, label='thesis: p_c ~ 0.65 (dense)')

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Stability stress tests of nscd-sim (issue 4, item 5; docs/stability.md).
 
-    /usr/bin/python3 runs/stability/run.py [--bin build/nscd-sim] [--build build] [--only GROUP,...]
+    /usr/bin/python3 runs/stability/run.py [--bin build/nscd-sim] [--only GROUP,...]
 
 Every case is one nscd-sim run on 1 rank with a JSON summary (-cd_summary) and, for runs of
 several steps, a per-step CSV; a row of stability.csv records what the solver did: status of
@@ -13,8 +13,9 @@ line of stderr. Groups:
   mixed     Fig. 9.2a: sweeps to ||F||/||q|| <= 1e-4 for forces from scratch on a relaxed
             dense packing vs the parallel fraction p of solver "mixed" (fixed random
             parallel set per solve), with variants: n 500 / 1000, seeds, frictionless,
-            relaxation omega 0.7 / 0.5, the thesis's criterion II, and the parallel set
-            redrawn every sweep (harness redraw_mixed.cpp; skipped if it cannot be built)
+            relaxation omega 0.7 / 0.5, the thesis's criterion II, and the schedules of the
+            parallel set: drawn once or every sweep (-cd_mixed_redraw), solved at the sweep's
+            start, inline in the random order or after the sequential contacts (-cd_mixed_phase)
   pcz       Fig. 9.2b: p_c against the coordination number Z on snapshots of the gas scene
             compressing (1000 disks)
   friction  mu = 0 ... 10 on the packing: forces from scratch and 10 dynamic steps
@@ -47,10 +48,15 @@ ROOT = os.path.abspath(os.path.join(HERE, '..', '..'))
 WORK = os.path.join(HERE, 'work')
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT='1', OMPI_ALLOW_RUN_AS_ROOT_CONFIRM='1')
 
-P_LIST = [0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.65, 1.0]
-P_GRID_Z = [0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.65, 0.8, 1.0]
+P_LIST = [0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 1.0]
+P_GRID_Z = [0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0]
+# Schedules of the mixed update's parallel set: (name, options).
+SCHEDULES = [('fixed/start', []),
+             ('redrawn/start', ['-cd_mixed_redraw', 'true', '-cd_mixed_phase', 'start']),
+             ('redrawn/inline', ['-cd_mixed_redraw', 'true', '-cd_mixed_phase', 'inline']),
+             ('redrawn/end', ['-cd_mixed_redraw', 'true', '-cd_mixed_phase', 'end'])]
 SOLVE = ['-cd_convergence', 'natural', '-cd_tol', '1e-4']
-FIELDS = ['group', 'case', 'scene', 'n', 'solver', 'p', 'omega', 'mu', 'convergence', 'dt',
+FIELDS = ['group', 'case', 'scene', 'n', 'solver', 'schedule', 'p', 'omega', 'mu', 'convergence', 'dt',
           'wall_mass', 'mass_ratio', 'steps', 'status', 'worst', 'sweeps', 'sweeps_max', 'error',
           'max_penetration', 'max_coulomb', 'Z', 'force_error', 'time_s', 'rc', 'message']
 STATUS = {0: 'converged', 1: 'max_sweeps', 2: 'diverged'}
@@ -58,7 +64,6 @@ RANK = {'converged': 0, 'max_sweeps': 1, 'diverged': 2}
 
 rows = []
 BIN = None
-HARNESS = None
 
 
 def opt(args, name, default=''):
@@ -76,6 +81,9 @@ def run(group, case, args, timeout=600, meta=None, extra=None):
     cmd = [BIN] + args + ['-cd_summary', js, '-cd_csv', cs, '-cd_quiet']
     row = dict(group=group, case=case, scene=opt(args, '-cd_scene', 'packing'), n=opt(args, '-cd_n', '511'),
                solver=opt(args, '-cd_solver_type', 'nlgs'), p=opt(args, '-cd_parallel_fraction', ''),
+               schedule=('%s/%s' % ('redrawn' if opt(args, '-cd_mixed_redraw', 'false') == 'true' else 'fixed',
+                                    opt(args, '-cd_mixed_phase', 'start'))
+                         if opt(args, '-cd_solver_type') == 'mixed' else ''),
                omega=opt(args, '-cd_omega', '1'), mu=opt(args, '-cd_mu', '0.5'),
                convergence=opt(args, '-cd_convergence', 'global'), dt=opt(args, '-cd_dt', '0.02'),
                wall_mass=opt(args, '-cd_wall_mass', ''), mass_ratio=opt(args, '-cd_mass_ratio', ''),
@@ -122,51 +130,6 @@ def run(group, case, args, timeout=600, meta=None, extra=None):
         group, case[:34], row.get('status', ''), row.get('sweeps', ''), row.get('error', ''),
         row.get('max_penetration', ''), row['time_s'], row.get('message', '')[:60]), flush=True)
     return row
-
-
-def run_redraw(group, case, h5, scene, n, p, mu='0.5', max_sweeps=20000, meta=None):
-    """The mixed update with the parallel set redrawn every sweep (harness)."""
-    row = dict(group=group, case=case, scene=scene, n=str(n), solver='mixed-redraw', p=str(p), omega='1',
-               mu=mu, convergence='natural', dt='0.02', steps='1')
-    row.update(meta or {})
-    if HARNESS is None:
-        row.update(status='skipped', message='harness not built')
-        rows.append(row)
-        return row
-    cmd = [HARNESS, '-cd_scene', scene, '-cd_n', str(n), '-cd_prep_steps', '1', '-f', h5, '-cd_mu', mu,
-           '-cd_parallel_fraction', str(p), '-cd_tol', '1e-4', '-cd_max_sweeps', str(max_sweeps)]
-    t0 = time.time()
-    pr = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
-    row['time_s'] = '%.2f' % (time.time() - t0)
-    row['rc'] = pr.returncode
-    try:
-        d = json.loads(pr.stdout.strip().splitlines()[-1])
-        row.update(status=d['status'], sweeps=d['sweeps'], error='%.3g' % d['error'])
-    except (ValueError, IndexError):
-        row.update(status='crash', message=(pr.stderr.strip().splitlines() or [''])[-1][:160])
-    rows.append(row)
-    print('%-9s %-34s %-11s sweeps %-7s err %-9s %6ss' % (group, case[:34], row['status'], row.get('sweeps', ''),
-                                                        row.get('error', ''), row['time_s']), flush=True)
-    return row
-
-
-def build_harness(build):
-    """Compiles redraw_mixed.cpp against <build>/libnscd.a; None when it cannot."""
-    lib = os.path.join(build, 'libnscd.a')
-    exe = os.path.join(WORK, 'redraw_mixed')
-    if not os.path.exists(lib):
-        print('harness: no %s, redraw rows skipped' % lib)
-        return None
-    try:
-        flags = subprocess.run(['pkg-config', '--cflags', '--libs', 'PETSc', 'hdf5-openmpi'], capture_output=True,
-                               text=True, check=True).stdout.split()
-        subprocess.run(['mpicxx', '-O2', '-std=c++17', '-I' + os.path.join(ROOT, 'include'),
-                        os.path.join(HERE, 'redraw_mixed.cpp'), lib] + flags + ['-lmetis', '-o', exe],
-                       check=True, capture_output=True, text=True)
-    except (subprocess.CalledProcessError, FileNotFoundError) as e:
-        print('harness: build failed (%s), redraw rows skipped' % getattr(e, 'stderr', e))
-        return None
-    return exe
 
 
 def h5_copy_last(src, dst, index=-1, wall_mass_factor=None, wall_mu=None):
@@ -235,9 +198,19 @@ def group_mixed():
             from_scratch(b500, 500) + ['-cd_solver_type', 'mixed', '-cd_parallel_fraction', str(p),
                                        '-cd_max_sweeps', '20000', '-cd_convergence', 'global', '-cd_alpha', '1e-6'],
             meta=dict(variant='n500 mu0.5 criterion II'))
-    for name, h5, n, ms in [('n500 mu0.5 redrawn', b500, 500, 20000), ('n1000 mu0.5 redrawn', b1000, 1000, 50000)]:
-        for p in P_LIST:
-            run_redraw('mixed', '%s p%g' % (name, p), h5, 'packing', n, p, max_sweeps=ms, meta=dict(variant=name))
+    # The schedules of the parallel set (thesis 9.3.2 does not say which it used).
+    for sched, sopt in SCHEDULES[1:]:
+        for name, h5, n, extra, ms in [('n500 mu0.5', b500, 500, [], 20000),
+                                       ('n500 mu0.5 seed2', b500, 500, ['-cd_solver_seed', '2'], 20000),
+                                       ('n500 mu0.5 seed3', b500, 500, ['-cd_solver_seed', '3'], 20000),
+                                       ('n1000 mu0.5', b1000, 1000, [], 50000)]:
+            if sched == 'redrawn/start' and 'seed' in name:
+                continue
+            v = '%s %s' % (name, sched)
+            for p in P_LIST:
+                run('mixed', '%s p%g' % (v, p),
+                    from_scratch(h5, n) + ['-cd_solver_type', 'mixed', '-cd_parallel_fraction', str(p),
+                                           '-cd_max_sweeps', str(ms)] + SOLVE + sopt + extra, meta=dict(variant=v))
 
 
 def compressing_gas(n=1000):
@@ -263,16 +236,13 @@ def group_pcz():
                       [0, 0.15, 0.3, 0.4, 0.45, 0.5, 0.55, 0.6, 0.8, 1.0]]))
     for i in idx:
         h5 = h5_copy_last(gas + '.h5', os.path.join(WORK, 'gas1000_s%04d.h5' % i), index=i)
-        for kind in ('fixed', 'redrawn'):
+        for sched, sopt in SCHEDULES:
             bad = 0
             for p in P_GRID_Z:
-                meta = dict(variant='gas step %d %s' % (steps[i], kind), snapshot_step=steps[i])
-                if kind == 'fixed':
-                    r = run('pcz', 'gas step %d p%g' % (steps[i], p),
-                            from_scratch(h5, n, 'gas') + ['-cd_solver_type', 'mixed', '-cd_parallel_fraction', str(p),
-                                                          '-cd_max_sweeps', '20000'] + SOLVE, meta=meta)
-                else:
-                    r = run_redraw('pcz', 'gas step %d redrawn p%g' % (steps[i], p), h5, 'gas', n, p, meta=meta)
+                meta = dict(variant='gas step %d %s' % (steps[i], sched), snapshot_step=steps[i])
+                r = run('pcz', 'gas step %d %s p%g' % (steps[i], sched, p),
+                        from_scratch(h5, n, 'gas') + ['-cd_solver_type', 'mixed', '-cd_parallel_fraction', str(p),
+                                                      '-cd_max_sweeps', '20000'] + SOLVE + sopt, meta=meta)
                 bad = bad + 1 if r.get('status') != 'converged' else 0
                 if bad >= 2:  # past p_c: the rest of the grid diverges too
                     break
@@ -430,10 +400,13 @@ def write_tables(path):
         L += ['### p_c vs coordination number Z (gas of 1000 disks compressing, forces from scratch)', '',
               'p_c: largest p of the grid %s up to which every run converged (the first failure and the next are run).'
               % ', '.join('%g' % p for p in P_GRID_Z), '',
-              '| snapshot step | contacts Z | p_c fixed set | first failure (fixed) | p_c redrawn | first failure (redrawn) |',
-              '| --- | --- | --- | --- | --- | --- |']
-        for s, z, pf, ff, pr, fr in pc_table():
-            L.append('| %d | %s | %s | %s | %s | %s |' % (s, z, pf, ff, pr, fr))
+              'Schedules: fixed/start = one parallel set per solve, solved from the sweep\'s start values; '
+              'redrawn/X = a new set every sweep, solved at the start, inline in the order or at the end. '
+              'Cell: p_c (first failure).', '',
+              '| snapshot step | Z | ' + ' | '.join(s for s, _ in SCHEDULES) + ' |',
+              '| --- | --- |' + ' --- |' * len(SCHEDULES)]
+        for s, z, res in pc_table():
+            L.append('| %d | %s | ' % (s, z) + ' | '.join('%s (%s)' % r for r in res) + ' |')
         L.append('')
     for g, title in [('friction', 'Friction'), ('mass', 'Mass ratios (top wall / plate)'),
                      ('massratio', 'Mass ratios between disks (half of them heavier)'), ('chain', 'Long chains'),
@@ -466,25 +439,24 @@ def pc_table():
     steps = sorted(set(int(r['snapshot_step']) for r in pcz))
     for s in steps:
         rs = [r for r in pcz if int(r['snapshot_step']) == s]
-        z = next((r.get('Z', '') for r in rs if r['solver'] == 'mixed' and float(r['p']) == 0), '')
+        z = next((r.get('Z', '') for r in rs if float(r['p']) == 0 and r.get('Z')), '')
         res = []
-        for solver in ('mixed', 'mixed-redraw'):
+        for sched, _ in SCHEDULES:
             ok, first = None, ''
-            for r in sorted([r for r in rs if r['solver'] == solver], key=lambda r: float(r['p'])):
+            for r in sorted([r for r in rs if r.get('schedule') == sched], key=lambda r: float(r['p'])):
                 if r.get('status') == 'converged' and not first:
                     ok = r['p']
                 elif not first:
                     first = '%s at p=%s' % (r.get('status'), r['p'])
-            res += [ok if ok is not None else '-', first or 'none up to 1']
-        out.append((s, z, res[0], res[1], res[2], res[3]))
+            res.append((ok if ok is not None else '-', first or 'none up to 1'))
+        out.append((s, z, res))
     return out
 
 
 def main():
-    global BIN, HARNESS, rows
+    global BIN, rows
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--bin', default=os.path.join(ROOT, 'build', 'nscd-sim'))
-    ap.add_argument('--build', default=os.path.join(ROOT, 'build'), help='build dir whose libnscd.a the harness links')
     ap.add_argument('--only', default='', help='comma-separated groups (default: all); rows of other groups are kept')
     ap.add_argument('--fresh', action='store_true', help='remove work/ first (recompute the relaxed packings)')
     a = ap.parse_args()
@@ -498,8 +470,6 @@ def main():
     kept = []
     if a.only and os.path.exists(out_csv):
         kept = [r for r in csv.DictReader(open(out_csv)) if r['group'] not in groups]
-    if 'mixed' in groups or 'pcz' in groups:
-        HARNESS = build_harness(os.path.abspath(a.build))
     t0 = time.time()
     for g in groups:
         GROUPS[g]()

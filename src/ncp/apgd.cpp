@@ -183,14 +183,8 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
   Rows R(P);
   const PetscInt n = R.n();
   double n_glob = 0;
-  {
-    double l = (double)n;
-    PetscCallMPI(MPI_Allreduce(&l, &n_glob, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-  }
-  if (n_glob == 0) {
-    st->status = SolveStatus::Converged;
-    PetscFunctionReturn(0);
-  }
+  PetscCall(NcpCountRows(P, st, &n_glob));
+  if (n_glob == 0) PetscFunctionReturn(0);
   PetscInt power_its = 20;
   PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_apgd_power_its", &power_its, nullptr));
   PetscCheck(power_its >= 1, P.comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_power_its must be >= 1");

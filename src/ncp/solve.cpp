@@ -205,27 +205,43 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
     }
     return;
   }
-  // Jacobi / mixed: parallel rows are solved first from the sweep's start values and
-  // applied after the sequential ones (which therefore see old values for them).
+  // Jacobi / mixed: the parallel rows' new values are applied after the sequential ones,
+  // which therefore see old values for them. When they are solved: -cd_mixed_phase.
   const PetscInt ntot = npp + npw;
   S.pending.resize(2 * (size_t)ntot);
-  for (PetscInt c = 0; c < npp; ++c) {
-    if (!S.parallel[c]) continue;
+  auto solve_parallel_pp = [&](PetscInt c) {
     const ContactRow &k = pp.row[c];
     pp_local<Friction>(k, body[k.i], body[k.j], mu, om, S.pending[2 * c], S.pending[2 * c + 1]);
-  }
-  for (PetscInt c = 0; c < npw; ++c) {
-    if (!S.parallel[npp + c]) continue;
+  };
+  auto solve_parallel_pw = [&](PetscInt c) {
     const ContactRow &k = pw.row[c];
     pw_local<Friction>(k, body[k.i], P.wall[k.j], Friction ? pw.mu[c] : 0.0, om,
                        S.pending[2 * (npp + c)], S.pending[2 * (npp + c) + 1]);
+  };
+  const MixedPhase phase = var == Variant::Mixed ? o.mixed_phase : MixedPhase::Start;
+  if (phase == MixedPhase::Start) {
+    for (PetscInt c = 0; c < npp; ++c)
+      if (S.parallel[c]) solve_parallel_pp(c);
+    for (PetscInt c = 0; c < npw; ++c)
+      if (S.parallel[npp + c]) solve_parallel_pw(c);
   }
   if (var == Variant::Mixed) {
     S.rng.shuffle(S.order_pp);
-    for (PetscInt c : S.order_pp)
+    const bool in = phase == MixedPhase::Inline;
+    for (PetscInt c : S.order_pp) {
       if (!S.parallel[c]) pp_gs<Friction, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
-    for (PetscInt c : S.order_pw)
+      else if (in) solve_parallel_pp(c);
+    }
+    for (PetscInt c : S.order_pw) {
       if (!S.parallel[npp + c]) pw_gs<Friction, Track>(P, c, om, acc);
+      else if (in) solve_parallel_pw(c);
+    }
+  }
+  if (phase == MixedPhase::End) {
+    for (PetscInt c = 0; c < npp; ++c)
+      if (S.parallel[c]) solve_parallel_pp(c);
+    for (PetscInt c = 0; c < npw; ++c)
+      if (S.parallel[npp + c]) solve_parallel_pw(c);
   }
   for (PetscInt c = 0; c < npp; ++c) {
     if (!S.parallel[c]) continue;
@@ -357,11 +373,12 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
   }
   if (var != Variant::NLGS) {
     S.parallel.assign(npp + npw, var == Variant::Jacobi ? 1 : 0);
-    if (var == Variant::Mixed) {
-      Rng pick(o.seed + 7919);
-      for (auto &f : S.parallel) f = (double)(pick.next() >> 11) * 0x1.0p-53 < o.parallel_fraction;
-    }
   }
+  Rng pick(o.seed + 7919);
+  auto draw_parallel = [&]() {
+    for (auto &f : S.parallel) f = (double)(pick.next() >> 11) * 0x1.0p-53 < o.parallel_fraction;
+  };
+  if (var == Variant::Mixed) draw_parallel();
   const bool track = o.convergence != Convergence::Natural;
   SweepFn sweep = pick_sweep(P.friction, P.rolling, track);
   SweepAcc acc;
@@ -370,14 +387,8 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
   if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
   double ravg_prev = -1, ravg_first = -1, err_min = PETSC_MAX_REAL;
   double n_owned_glob = 0;
-  {
-    double l = (double)(npp + npw);
-    PetscCallMPI(MPI_Allreduce(&l, &n_owned_glob, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-  }
-  if (n_owned_glob == 0) {
-    st->status = SolveStatus::Converged;
-    PetscFunctionReturn(0);
-  }
+  PetscCall(NcpCountRows(P, st, &n_owned_glob));
+  if (n_owned_glob == 0) PetscFunctionReturn(0);
   PetscInt it = 0;
   for (it = 1; it <= o.max_sweeps; ++it) {
     acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
@@ -395,6 +406,7 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
       }
       t1 = MPI_Wtime();
     } else {
+      if (var == Variant::Mixed && o.mixed_redraw && it > 1) draw_parallel();
       sweep(P, o, var, S, acc);
       t1 = MPI_Wtime();
       st->time_sweeps += t1 - t0;
@@ -459,6 +471,15 @@ PetscErrorCode SolveColored(NcpProblem &P, const SolverOptions &o, SolveStats *s
 } // namespace
 
 PetscErrorCode NcpFinalError(NcpProblem &P, SolveStats *st) { return final_error(P, st); }
+
+PetscErrorCode NcpCountRows(NcpProblem &P, SolveStats *st, double *n_glob)
+{
+  PetscFunctionBeginUser;
+  const double l = (double)(P.c->pp.n_owned + P.c->pw.n_owned);
+  PetscCallMPI(MPI_Allreduce(&l, n_glob, 1, MPI_DOUBLE, MPI_SUM, P.comm));
+  if (*n_glob == 0) st->status = SolveStatus::Converged;
+  PetscFunctionReturn(0);
+}
 PetscErrorCode NcpSyncWalls(NcpProblem &P) { return sync_walls(P); }
 
 PetscErrorCode NcpRegister(const char *name, NcpSolveFn fn)
@@ -500,10 +521,11 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscBool set;
   const char *orders[] = {"random", "fixed", "blocked", "SweepOrder", "", nullptr};
   const char *convs[] = {"natural", "local", "global", "Convergence", "", nullptr};
+  const char *phases[] = {"start", "inline", "end", "MixedPhase", "", nullptr};
   PetscFunctionBeginUser;
   PetscCall(NcpRegisterAll());
   PetscCall(PetscStrncpy(type, o->type.c_str(), sizeof(type)));
-  PetscEnum ord = (PetscEnum)o->order, conv = (PetscEnum)o->convergence;
+  PetscEnum ord = (PetscEnum)o->order, conv = (PetscEnum)o->convergence, phase = (PetscEnum)o->mixed_phase;
   PetscInt seed = (PetscInt)o->seed;
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Contact solver options", "NCP");
   PetscCall(PetscOptionsFList("-cd_solver_type", "NCP solver", "NcpSolve", NcpList, type, type, sizeof(type), &set));
@@ -517,6 +539,8 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCall(PetscOptionsInt("-cd_check_interval", "Sweeps between natural-map error checks", "NcpSolve", o->check_interval, &o->check_interval, &set));
   PetscCall(PetscOptionsInt("-cd_block_size", "Contacts per block (order blocked)", "NcpSolve", o->block_size, &o->block_size, &set));
   PetscCall(PetscOptionsReal("-cd_parallel_fraction", "Share of contacts updated from old values (solver mixed)", "NcpSolve", o->parallel_fraction, &o->parallel_fraction, &set));
+  PetscCall(PetscOptionsEnum("-cd_mixed_phase", "When the mixed update solves its parallel contacts: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolve", phases, phase, &phase, &set));
+  PetscCall(PetscOptionsBool("-cd_mixed_redraw", "Draw the mixed update's parallel set anew every sweep (default: once per solve)", "NcpSolve", o->mixed_redraw, &o->mixed_redraw, &set));
   PetscCall(PetscOptionsReal("-cd_divergence_factor", "Error growth over its minimum that counts as divergence", "NcpSolve", o->divergence_factor, &o->divergence_factor, &set));
   PetscCall(PetscOptionsInt("-cd_solver_seed", "Seed of the random sweep order", "NcpSolve", seed, &seed, &set));
   PetscCall(PetscOptionsBool("-cd_monitor", "Print the convergence of every solve", "NcpSolve", o->monitor, &o->monitor, &set));
@@ -529,6 +553,7 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   }
   o->order = (SweepOrder)ord;
   o->convergence = (Convergence)conv;
+  o->mixed_phase = (MixedPhase)phase;
   o->seed = (std::uint64_t)seed;
   PetscCheck(o->omega > 0 && o->omega < 2, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_omega %g must lie in (0, 2)", o->omega);
   PetscCheck(o->tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must be positive", o->tol);
@@ -549,6 +574,9 @@ PetscErrorCode SolverOptionsView(const SolverOptions &o)
                         "  solver %s order %s omega %g convergence %s tol %g alpha %g max_sweeps %" PetscInt_FMT " seed %llu\n",
                         o.type.c_str(), orders[(int)o.order], o.omega, convs[(int)o.convergence], o.tol, o.alpha,
                         o.max_sweeps, (unsigned long long)o.seed));
+  if (o.type == "mixed")
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  mixed: parallel_fraction %g phase %s redraw %s\n", o.parallel_fraction,
+                          o.mixed_phase == MixedPhase::Start ? "start" : o.mixed_phase == MixedPhase::Inline ? "inline" : "end", o.mixed_redraw ? "every sweep" : "once"));
   PetscFunctionReturn(0);
 }
 

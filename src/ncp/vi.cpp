@@ -62,14 +62,8 @@ PetscErrorCode NcpSolveVI(NcpProblem &P, const SolverOptions &o, SolveStats *st)
   }
   const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned, n = npp + npw;
   double n_glob = 0;
-  {
-    double l = (double)n;
-    PetscCallMPI(MPI_Allreduce(&l, &n_glob, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-  }
-  if (n_glob == 0) {
-    st->status = SolveStatus::Converged;
-    PetscFunctionReturn(0);
-  }
+  PetscCall(NcpCountRows(P, st, &n_glob));
+  if (n_glob == 0) PetscFunctionReturn(0);
 
   const double t_start = MPI_Wtime();
   AssembledProblem A;
