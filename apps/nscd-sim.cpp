@@ -62,7 +62,7 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(PetscOptionsInt("-cd_output_every", "Steps between snapshots (0: first and last)", "", o->output_every, &o->output_every, &set));
   PetscCall(PetscOptionsString("-cd_summary", "JSON summary file", "", o->summary, o->summary, sizeof(o->summary), &set));
   PetscCall(PetscOptionsString("-cd_csv", "Per-step CSV (default: <output>.csv when -cd_output is set)", "", o->csv, o->csv, sizeof(o->csv), &set));
-  PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material)", "", o->load, o->load, sizeof(o->load), &set));
+  PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass are given)", "", o->load, o->load, sizeof(o->load), &set));
   PetscCall(PetscOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
   PetscCall(PetscOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
   PetscCall(PetscOptionsReal("-cd_steady_fraction", "Fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
@@ -157,6 +157,12 @@ PetscErrorCode Run()
     sim.scene = loaded;
     sim.scene.p.n_native = sim.scene.p.size();
     SceneApplyMassRatio(sp, &sim.scene);  // -cd_mass_ratio scales the masses read from the file
+    // The walls come from the file with their mu and mass; explicit -cd_mu_wall /
+    // -cd_wall_mass replace them (docs/stability.md, limitation 2).
+    std::string overridden;
+    PetscCall(SceneApplyWallOptions(sp, &sim.scene, &overridden));
+    if (!overridden.empty() && !ro.quiet)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "restart from %s: walls overridden: %s\n", ro.load, overridden.c_str()));
     PetscCall(SceneValidate(sim.scene));
     // Warm start from the file's impulses.
     Contacts c;

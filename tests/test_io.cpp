@@ -11,9 +11,11 @@
 #include <regex>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "nscd/io.hpp"
+#include "nscd/scenes.hpp"
 #include "nscd_test.hpp"
 
 using namespace nscd;
@@ -548,6 +550,65 @@ TEST(IoRestart, RoundTrip)
   const std::string x = slurp(base + ".xdmf");
   EXPECT_EQ(count(x, "TopologyType=\"Polyvertex\""), 3u);
   EXPECT_NE(x.find("/snapshots/000002/particles/x"), std::string::npos);
+}
+
+// A restart (-cd_load) takes its walls, mu and mass included, from the file; an explicit
+// -cd_mu_wall sets every wall's mu, an explicit -cd_wall_mass the free walls' mass (the
+// fixed ones stay fixed); without them the file's values stay (docs/stability.md,
+// limitation 2, fixed 2026-12-14).
+TEST(IoRestart, ExplicitWallOptionsOverrideTheFile)
+{
+  const std::string base = tmp_dir("restart_walls") + "/snap";
+  TestScene t = make_scene();
+  {
+    SnapshotWriter w;
+    ASSERT_EQ(w.open(base, PETSC_COMM_SELF), 0);
+    ASSERT_EQ(w.write(t.s, t.c, PETSC_COMM_SELF), 0);
+    ASSERT_EQ(w.close(), 0);
+  }
+  auto reload = [&](const std::vector<std::pair<const char *, const char *>> &opts, Scene *s, std::string *what) {
+    for (const auto &o : opts) PetscOptionsSetValue(nullptr, o.first, o.second);
+    SceneParams sp;
+    PetscErrorCode e = SceneParamsFromCommandLine(&sp);
+    for (const auto &o : opts) PetscOptionsClearValue(nullptr, o.first);
+    if (e) return e;
+    e = read_snapshot(base + ".h5", -1, *s, PETSC_COMM_SELF);
+    if (e) return e;
+    return SceneApplyWallOptions(sp, s, what);
+  };
+  // No explicit option: the file's mu (0.3, 0.4) and masses (fixed, 12.5) stay.
+  Scene s;
+  std::string what = "x";
+  ASSERT_EQ(reload({}, &s, &what), 0);
+  EXPECT_EQ(what, "");
+  ASSERT_EQ(s.walls.size(), 2u);
+  EXPECT_EQ(s.walls[0].mu, 0.3);
+  EXPECT_EQ(s.walls[1].mu, 0.4);
+  EXPECT_FALSE(s.walls[0].free());
+  EXPECT_EQ(s.walls[1].mass, 12.5);
+  // -cd_mu_wall 0.7: every wall.
+  ASSERT_EQ(reload({{"-cd_mu_wall", "0.7"}}, &s, &what), 0);
+  for (const Wall &w : s.walls) EXPECT_EQ(w.mu, 0.7) << w.name;
+  EXPECT_EQ(s.mat.mu_w, 0.7);
+  EXPECT_FALSE(s.walls[0].free());
+  EXPECT_EQ(s.walls[1].mass, 12.5);
+  EXPECT_NE(what.find("-cd_mu_wall 0.7 on 2 wall(s)"), std::string::npos) << what;
+  EXPECT_EQ(what.find("-cd_wall_mass"), std::string::npos) << what;
+  // -cd_wall_mass 2: the free wall only; mu stays the file's.
+  ASSERT_EQ(reload({{"-cd_wall_mass", "2"}}, &s, &what), 0);
+  EXPECT_EQ(s.walls[0].mu, 0.3);
+  EXPECT_EQ(s.walls[1].mu, 0.4);
+  EXPECT_FALSE(s.walls[0].free());
+  EXPECT_EQ(s.walls[1].mass, 2.0);
+  EXPECT_NE(what.find("-cd_wall_mass 2 on 1 free wall(s) (was top 12.5)"), std::string::npos) << what;
+  // Both, and -cd_wall_mass 0 (one layer of disks: no meaning on a restart) is an error.
+  ASSERT_EQ(reload({{"-cd_mu_wall", "0.3"}, {"-cd_wall_mass", "5"}}, &s, &what), 0);
+  for (const Wall &w : s.walls) EXPECT_EQ(w.mu, 0.3) << w.name;
+  EXPECT_EQ(s.walls[1].mass, 5.0);
+  PetscPushErrorHandler(PetscReturnErrorHandler, nullptr);
+  const PetscErrorCode e = reload({{"-cd_wall_mass", "0"}}, &s, &what);
+  PetscPopErrorHandler();
+  EXPECT_NE(e, 0);
 }
 
 TEST(IoSeries, CsvRoundTrip)

@@ -42,6 +42,10 @@ struct SceneParams {
   double prep_solver_tol = 1e-3; // natural-map tolerance during preparation
   double prep_mu = 0.0;          // friction during preparation (thesis 5.2: frictionless)
   PetscBool prep_monitor = PETSC_FALSE;
+  // Set by SceneParamsFromCommandLine when -cd_mu_wall / -cd_wall_mass were given
+  // explicitly (SceneApplyWallOptions applies them to walls read by -cd_load).
+  bool mu_wall_set = false;
+  bool wall_mass_set = false;
 };
 
 typedef PetscErrorCode (*SceneBuilder)(const SceneParams &, Scene *);
@@ -59,6 +63,12 @@ PetscErrorCode SceneValidate(const Scene &s);
 // Scales m and I of the heavy disks (sp.mass_ratio, sp.heavy_fraction); SceneBuild calls
 // it after building, nscd-sim again after -cd_load. Returns the number of heavy disks.
 PetscInt SceneApplyMassRatio(const SceneParams &sp, Scene *s);
+// For a scene restarted from a file (-cd_load), whose walls come with their own mu and
+// mass: an explicit -cd_mu_wall (sp.mu_wall_set) sets the mu of every wall, an explicit
+// -cd_wall_mass (sp.wall_mass_set, must be > 0) the mass of the free walls (those with a
+// finite mass). Without either nothing changes. *what (may be null) gets a one-line
+// description of what was overridden, empty when nothing was.
+PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::string *what);
 
 // The compression used by packing, shear and piston: random loose placement between a
 // fixed bottom wall and a top wall under pressure P, periodic x, frictionless, stepped

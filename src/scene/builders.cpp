@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 namespace nscd {
@@ -221,14 +222,16 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   PetscCall(PetscOptionsInt("-cd_n", "Number of disks (chain length, lattice ~n, packings)", "SceneBuild", sp->n, &sp->n, &set));
   PetscCall(PetscOptionsReal("-cd_dt", "Time step", "SceneBuild", sp->dt, &sp->dt, &set));
   PetscCall(PetscOptionsReal("-cd_mu", "Particle-particle friction mu_P", "SceneBuild", sp->mu, &sp->mu, &set));
-  PetscCall(PetscOptionsReal("-cd_mu_wall", "Particle-wall friction mu_W", "SceneBuild", sp->mu_wall, &sp->mu_wall, &set));
+  PetscCall(PetscOptionsReal("-cd_mu_wall", "Particle-wall friction mu_W (given with -cd_load: replaces the file's wall mu)", "SceneBuild", sp->mu_wall, &sp->mu_wall, &set));
+  if (set) sp->mu_wall_set = true;
   PetscCall(PetscOptionsReal("-cd_mu_roll", "Rolling friction mu_r (length; 0 = off)", "SceneBuild", sp->mu_roll, &sp->mu_roll, &set));
   PetscCall(PetscOptionsReal("-cd_pressure", "Confining pressure P", "SceneBuild", sp->pressure, &sp->pressure, &set));
   PetscCall(PetscOptionsReal("-cd_velocity", "Wall velocity V (shear: walls at -V and +V)", "SceneBuild", sp->velocity, &sp->velocity, &set));
   PetscCall(PetscOptionsReal("-cd_force", "Force F (chain plate, lattice outer disks)", "SceneBuild", sp->force, &sp->force, &set));
   PetscCall(PetscOptionsReal("-cd_aspect", "Lx/Ly of packings", "SceneBuild", sp->aspect, &sp->aspect, &set));
   PetscCall(PetscOptionsReal("-cd_dmin", "Smallest diameter over the largest (polydispersity)", "SceneBuild", sp->dmin, &sp->dmin, &set));
-  PetscCall(PetscOptionsReal("-cd_wall_mass", "Mass of the free walls (0: one layer of disks)", "SceneBuild", sp->wall_mass, &sp->wall_mass, &set));
+  PetscCall(PetscOptionsReal("-cd_wall_mass", "Mass of the free walls (0: one layer of disks; given with -cd_load: replaces the file's)", "SceneBuild", sp->wall_mass, &sp->wall_mass, &set));
+  if (set) sp->wall_mass_set = true;
   PetscCall(PetscOptionsReal("-cd_gravity", "Gravity (piston)", "SceneBuild", sp->gravity, &sp->gravity, &set));
   PetscCall(PetscOptionsReal("-cd_mass_ratio", "Density of the heavy disks over the others (stress tests; 1 = all equal)", "SceneBuild", sp->mass_ratio, &sp->mass_ratio, &set));
   PetscCall(PetscOptionsReal("-cd_heavy_fraction", "Share of heavy disks when -cd_mass_ratio != 1 (chosen by a hash of seed and id)", "SceneBuild", sp->heavy_fraction, &sp->heavy_fraction, &set));
@@ -274,6 +277,44 @@ PetscInt SceneApplyMassRatio(const SceneParams &sp, Scene *s)
     ++heavy;
   }
   return heavy;
+}
+
+PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::string *what)
+{
+  PetscFunctionBeginUser;
+  std::string msg;
+  char buf[256];  // std::snprintf: plain %g (PetscSNPrintf writes 2 as "2.")
+  if (sp.mu_wall_set) {
+    PetscCheck(sp.mu_wall >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_mu_wall %g must be >= 0", sp.mu_wall);
+    std::string was;
+    for (Wall &w : s->walls) {
+      std::snprintf(buf, sizeof(buf), "%s%s %g", was.empty() ? "" : ", ", w.name.c_str(), w.mu);
+      was += buf;
+      w.mu = sp.mu_wall;
+    }
+    s->mat.mu_w = sp.mu_wall;
+    std::snprintf(buf, sizeof(buf), "-cd_mu_wall %g on %d wall(s)", sp.mu_wall, (int)s->walls.size());
+    msg += buf;
+    if (!was.empty()) msg += " (was " + was + ")";
+  }
+  if (sp.wall_mass_set) {
+    PetscCheck(sp.wall_mass > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+               "-cd_wall_mass %g: on a restart (-cd_load) the mass of the free walls must be given (> 0)", sp.wall_mass);
+    std::string was;
+    int nfree = 0;
+    for (Wall &w : s->walls) {
+      if (!w.free()) continue;  // fixed (infinite-mass) walls stay fixed
+      std::snprintf(buf, sizeof(buf), "%s%s %g", was.empty() ? "" : ", ", w.name.c_str(), w.mass);
+      was += buf;
+      w.mass = sp.wall_mass;
+      ++nfree;
+    }
+    std::snprintf(buf, sizeof(buf), "%s-cd_wall_mass %g on %d free wall(s)", msg.empty() ? "" : "; ", sp.wall_mass, nfree);
+    msg += buf;
+    if (!was.empty()) msg += " (was " + was + ")";
+  }
+  if (what) *what = msg;
+  PetscFunctionReturn(0);
 }
 
 PetscErrorCode SceneBuild(const SceneParams &sp, Scene *s)

@@ -58,5 +58,36 @@ h5dump -H "$T/c.h5" > /dev/null || { echo "FAIL: h5dump cannot read the snapshot
 "$SIM" -cd_scene chain -cd_n 16 -cd_steps 2 -cd_export "$T/chain.hdf5" -cd_export_step 1 -cd_tol 1e-10 -cd_max_sweeps 100000 -cd_quiet > /dev/null 2>&1 || { echo "FAIL: export run"; fail=1; }
 h5dump -d /fclib_local/W/x "$T/chain.hdf5" > /dev/null || { echo "FAIL: exported file has no W"; fail=1; }
 "$B/nscd-solve" "$T/chain.hdf5" -cd_guess -cd_tol 1e-9 | grep -q '"sweeps": 0' || { echo "FAIL: the exported solution does not solve the exported problem"; fail=1; }
+# Restart (-cd_load): the walls come from the file with their mu and mass; an explicit
+# -cd_mu_wall sets every wall's mu, an explicit -cd_wall_mass the free walls' mass, and the
+# run says so in one line; without them the file's values stay (docs/stability.md, limitation 2).
+wall_check() {  # wall_check FILE.h5 "mu_bottom mu_top" "mass_top": the last snapshot's walls
+  /usr/bin/python3 - "$@" <<'PY'
+import h5py, math, sys
+f = h5py.File(sys.argv[1], "r")
+g = f["snapshots"][sorted(f["snapshots"].keys())[-1]]["walls"]
+names = [n.decode() if isinstance(n, bytes) else str(n) for n in g["name"][()]]
+mu = dict(zip(names, g["mu"][()])); mass = dict(zip(names, g["mass"][()]))
+want_mu = [float(x) for x in sys.argv[2].split()]
+ok = abs(mu["bottom"] - want_mu[0]) < 1e-12 and abs(mu["top"] - want_mu[1]) < 1e-12 \
+     and math.isinf(mass["bottom"]) and abs(mass["top"] - float(sys.argv[3])) < 1e-12
+print(("ok" if ok else "FAIL") + ": %s walls mu %s mass %s" % (sys.argv[1].split("/")[-1], mu, mass))
+sys.exit(0 if ok else 1)
+PY
+}
+"$SIM" -cd_scene chain -cd_n 8 -cd_steps 2 -cd_mu_wall 0.2 -cd_wall_mass 1.5 -cd_output "$T/r0" > "$T/r0.log" 2>&1 || { echo "FAIL: restart source run"; tail -5 "$T/r0.log"; fail=1; }
+wall_check "$T/r0.h5" "0.2 0.2" 1.5 || fail=1
+"$SIM" -cd_scene chain -cd_n 8 -cd_steps 1 -cd_load "$T/r0.h5" -cd_output "$T/r1" > "$T/r1.log" 2>&1 || { echo "FAIL: plain restart"; tail -5 "$T/r1.log"; fail=1; }
+wall_check "$T/r1.h5" "0.2 0.2" 1.5 || fail=1
+grep -q "walls overridden" "$T/r1.log" && { echo "FAIL: a restart without -cd_mu_wall/-cd_wall_mass says it overrode the walls"; fail=1; }
+"$SIM" -cd_scene chain -cd_n 8 -cd_steps 1 -cd_load "$T/r0.h5" -cd_mu_wall 0.3 -cd_output "$T/r2" > "$T/r2.log" 2>&1 || { echo "FAIL: restart with -cd_mu_wall"; tail -5 "$T/r2.log"; fail=1; }
+wall_check "$T/r2.h5" "0.3 0.3" 1.5 || fail=1
+[ "$(grep -c "walls overridden: -cd_mu_wall 0.3 on 2 wall(s)" "$T/r2.log")" = 1 ] && echo "ok: $(grep "walls overridden" "$T/r2.log")" \
+  || { echo "FAIL: the restart with -cd_mu_wall 0.3 did not print one override line"; fail=1; }
+"$SIM" -cd_scene chain -cd_n 8 -cd_steps 1 -cd_load "$T/r0.h5" -cd_mu_wall 0.3 -cd_wall_mass 4 -cd_output "$T/r3" > "$T/r3.log" 2>&1 || { echo "FAIL: restart with -cd_wall_mass"; tail -5 "$T/r3.log"; fail=1; }
+wall_check "$T/r3.h5" "0.3 0.3" 4 || fail=1
+grep -q "cd_wall_mass 4 on 1 free wall(s) (was top 1.5)" "$T/r3.log" && echo "ok: $(grep "walls overridden" "$T/r3.log")" \
+  || { echo "FAIL: the restart with -cd_wall_mass 4 did not say so"; fail=1; }
+expect_fail "cd_wall_mass 0\.?: on a restart" -cd_scene chain -cd_n 8 -cd_steps 1 -cd_load "$T/r0.h5" -cd_wall_mass 0
 rm -rf "$T"
 exit $fail
