@@ -147,6 +147,10 @@ PetscErrorCode Run()
   double t_build = MPI_Wtime();
   if (ro.load[0]) sp.prep_steps = 0;  // the geometry comes from the file: skip the compression
   PetscCall(SceneBuild(sp, &sim.scene));
+  // The compression stopped at -cd_prep_steps before the packing came to rest (SceneBuild
+  // printed a warning): reported in the summary.
+  const bool prep_capped = sim.scene.prep_capped;
+  const PetscInt prep_steps_done = sim.scene.prep_steps;
   if (ro.load[0]) {
     WarmStart warm;
     Scene loaded = sim.scene;
@@ -298,7 +302,8 @@ PetscErrorCode Run()
     .add("max_coulomb_violation", sim.last.max_coulomb).add("time_detect", sim.time_detect).add("time_assemble", sim.time_assemble)
     .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", t_output)
     .add("time_measure", t_measure).add("time_total", time_total).add("time_sweeps", sim.time_sweeps)
-    .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", NSCD_GIT_REV);
+    .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", NSCD_GIT_REV)
+    .add("prep_steps_done", (long long)prep_steps_done).add("prep_capped", prep_capped);
   if (dist) {
     const DecomposeStats &ds = dist->stats();
     JsonWriter d;

@@ -52,6 +52,29 @@ TEST(Packing, CarriesConfiningPressure)
   EXPECT_LT(sim.kinetic_energy() / sp.n, 1e-8);
 }
 
+// The compression (-cd_prep_steps) says when it stopped at its cap before the packing came
+// to rest: Scene::prep_capped (nscd-sim's summary "prep_capped", and a warning line).
+TEST(Packing, PreparationReportsTheCap)
+{
+  SceneParams sp;
+  sp.name = "packing";
+  sp.n = 60;
+  sp.prep_steps = 2;
+  Scene s;
+  ASSERT_EQ(SceneBuild(sp, &s), 0);
+  EXPECT_TRUE(s.prep_capped);
+  EXPECT_EQ(s.prep_steps, 2);
+  sp.prep_steps = 20000;  // 60 disks come to rest in ~1700 steps
+  ASSERT_EQ(SceneBuild(sp, &s), 0);
+  EXPECT_FALSE(s.prep_capped);
+  EXPECT_GT(s.prep_steps, 50);
+  EXPECT_LT(s.prep_steps, 20000);
+  sp.name = "chain";  // no compression
+  ASSERT_EQ(SceneBuild(sp, &s), 0);
+  EXPECT_FALSE(s.prep_capped);
+  EXPECT_EQ(s.prep_steps, 0);
+}
+
 class EveryScene : public ::testing::TestWithParam<const char *> {};
 
 TEST_P(EveryScene, RunsAFewSteps)

@@ -115,6 +115,11 @@ struct Scene {
   PetscInt n_global = 0;   // total particle count over all ranks
   double pressure = 0.25;  // the confining pressure of the scene (for measurements)
   bool has_particle_forces = false;  // any nonzero Particles::fx, fy
+  // The compression that prepared the scene (BuildCompressedPacking; 0 and false for the
+  // scenes without one and for restarts): steps taken, and whether it stopped at the
+  // -cd_prep_steps cap before the packing came to rest.
+  PetscInt prep_steps = 0;
+  bool prep_capped = false;
 
   bool has_walls() const { return !walls.empty(); }
   bool has_friction() const;

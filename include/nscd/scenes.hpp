@@ -72,7 +72,10 @@ PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::strin
 
 // The compression used by packing, shear and piston: random loose placement between a
 // fixed bottom wall and a top wall under pressure P, periodic x, frictionless, stepped
-// until at rest (kinetic energy per particle below prep_tol).
+// until at rest (kinetic energy per particle below prep_tol, top wall still, for 10
+// steps) or sp.prep_steps steps (0: no compression). When it stops at that cap before it
+// came to rest it prints a one-line warning (stdout, rank 0) and sets s->prep_capped;
+// s->prep_steps (and *steps_used) is the number of steps taken.
 PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt *steps_used);
 
 } // namespace nscd

@@ -167,15 +167,24 @@ PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt 
   sim.solver.seed = sp.seed;
   PetscCall(sim.setup());
   PetscInt k = 0, calm = 0;
+  double ke = 0;
   for (k = 0; k < sp.prep_steps; ++k) {
     PetscCall(sim.step());
-    const double ke = sim.kinetic_energy() / sp.n;
+    ke = sim.kinetic_energy() / sp.n;
     if (sp.prep_monitor && k % 100 == 0)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  prep step %5" PetscInt_FMT " ke/n %.3e wall y %.4f v %.3e sweeps %" PetscInt_FMT "\n", k, ke,
                             sim.scene.walls[1].pos, sim.scene.walls[1].v_normal, sim.last.solve.sweeps));
     calm = (ke < sp.prep_tol && std::abs(sim.scene.walls[1].v_normal) < 1e-3) ? calm + 1 : 0;
     if (calm >= 10 && k > 50) break;
   }
+  // k == prep_steps: the loop ran out without meeting its stopping criterion (a break
+  // leaves k < prep_steps). prep_steps 0 (restarts, cached benchmark bases) is no cap.
+  const bool capped = sp.prep_steps > 0 && k >= sp.prep_steps;
+  if (capped)
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                          "warning: packing preparation stopped at the -cd_prep_steps cap %" PetscInt_FMT
+                          " before the packing came to rest (kinetic energy per disk %.3e, -cd_prep_tol %g; top wall speed %.3e, 1e-3 needed); raise -cd_prep_steps\n",
+                          sp.prep_steps, ke, sp.prep_tol, std::abs(sim.scene.walls[1].v_normal)));
   // Keep the geometry, start the scene at rest and at time 0.
   *s = sim.scene;
   for (PetscInt q = 0; q < s->p.size(); ++q) s->p.vx[q] = s->p.vy[q] = s->p.w[q] = 0;
@@ -183,6 +192,8 @@ PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt 
   s->box.yhi = s->walls[1].pos;
   s->time = 0;
   s->step = 0;
+  s->prep_steps = k;
+  s->prep_capped = capped;
   if (steps_used) *steps_used = k;
   PetscFunctionReturn(0);
 }

@@ -89,5 +89,19 @@ wall_check "$T/r3.h5" "0.3 0.3" 4 || fail=1
 grep -q "cd_wall_mass 4 on 1 free wall(s) (was top 1.5)" "$T/r3.log" && echo "ok: $(grep "walls overridden" "$T/r3.log")" \
   || { echo "FAIL: the restart with -cd_wall_mass 4 did not say so"; fail=1; }
 expect_fail "cd_wall_mass 0\.?: on a restart" -cd_scene chain -cd_n 8 -cd_steps 1 -cd_load "$T/r0.h5" -cd_wall_mass 0
+# The packing preparation (compression, -cd_prep_steps) warns, once, when it stops at its
+# cap before the packing came to rest, and the summary says prep_capped; with a cap it does
+# not reach (60 disks come to rest in ~1700 steps) it says nothing.
+prep_run() {  # prep_run CAP TAG
+  "$SIM" -cd_scene packing -cd_n 60 -cd_steps 0 -cd_prep_steps "$1" -cd_summary "$T/$2.json" > "$T/$2.log" 2>&1 || { echo "FAIL: packing with -cd_prep_steps $1"; tail -5 "$T/$2.log"; fail=1; }
+}
+prep_capped() { /usr/bin/python3 -c "import json,sys; print(json.load(open(sys.argv[1])).get('prep_capped'))" "$1"; }
+prep_run 2 pcap
+[ "$(grep -c "^warning: packing preparation stopped at the -cd_prep_steps cap 2 before .*; raise -cd_prep_steps" "$T/pcap.log")" = 1 ] \
+  && echo "ok: $(grep "^warning: packing" "$T/pcap.log")" || { echo "FAIL: -cd_prep_steps 2 did not warn once"; cat "$T/pcap.log" | head -5; fail=1; }
+[ "$(prep_capped "$T/pcap.json")" = True ] && echo "ok: summary prep_capped true" || { echo "FAIL: summary prep_capped is not true at the cap"; fail=1; }
+prep_run 20000 pfree
+grep -q "warning: packing preparation" "$T/pfree.log" && { echo "FAIL: a preparation that came to rest warned"; fail=1; }
+[ "$(prep_capped "$T/pfree.json")" = False ] && echo "ok: no warning and prep_capped false under a generous cap" || { echo "FAIL: summary prep_capped is not false"; fail=1; }
 rm -rf "$T"
 exit $fail
