@@ -25,44 +25,11 @@
 
 using namespace nscd;
 
+using nscd_test::residual_error;
+using nscd_test::SimRun;
+using nscd_test::world_size;
+
 namespace {
-
-int world_size()
-{
-  int s;
-  MPI_Comm_size(PETSC_COMM_WORLD, &s);
-  return s;
-}
-
-// A simulation on PETSC_COMM_WORLD (distributed with orb when there are several ranks) or
-// on PETSC_COMM_SELF (the one-rank reference, computed on every rank).
-struct SimRun {
-  Simulation sim;
-  std::unique_ptr<Distributed> dist;
-  PetscErrorCode setup(const Scene &base, bool world)
-  {
-    PetscFunctionBeginUser;
-    sim.comm = world ? PETSC_COMM_WORLD : PETSC_COMM_SELF;
-    sim.scene = base;
-    PetscCall(sim.setup());
-    int size;
-    PetscCallMPI(MPI_Comm_size(sim.comm, &size));
-    if (size > 1) {
-      DecomposeOptions o;
-      o.type = "orb";
-      PetscCall(DistributedSetup(sim, o, &dist));
-    }
-    PetscFunctionReturn(0);
-  }
-};
-
-// Natural-map error of the current impulses, as NcpProblem::residual measures it.
-double residual_error(const NcpProblem &P)
-{
-  double F2, R2, u2;
-  P.residual(&F2, &R2, &u2);
-  return std::sqrt(F2 / P.q_norm2);
-}
 
 // max |W R + q - u| over the owned rows of all ranks, and max |u|.
 PetscErrorCode export_deviation(const NcpProblem &P, double *dev, double *scale, double *err_asm)

@@ -77,8 +77,7 @@ INSTANTIATE_TEST_SUITE_P(Scenes, Colored,
 TEST(Colored, HybridNlgsGrowsWhereColoredDoesNot)
 {
   // The control: on > 2 ranks the hybrid nlgs needs more sweeps than on one (thesis 9.5.3).
-  PetscMPIInt size;
-  MPI_Comm_size(PETSC_COMM_WORLD, &size);
+  const int size = nscd_test::world_size();
   Result one, many;
   ASSERT_EQ(Solve("chain", 32, "nlgs", "orb", false, &one), 0);
   ASSERT_EQ(Solve("chain", 32, "nlgs", "orb", true, &many), 0);

@@ -19,14 +19,9 @@
 
 using namespace nscd;
 
-namespace {
+using nscd_test::world_size;
 
-int world_size()
-{
-  int s;
-  MPI_Comm_size(PETSC_COMM_WORLD, &s);
-  return s;
-}
+namespace {
 
 struct ChainRun {
   PetscInt sweeps = 0;

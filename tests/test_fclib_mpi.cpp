@@ -415,8 +415,7 @@ void run_case(const Case &c, bool frictionless)
   MPI_Bcast(&udiff, 1, MPI_DOUBLE, 0, PETSC_COMM_WORLD);
   MPI_Bcast(&perturbed, 1, MPI_DOUBLE, 0, PETSC_COMM_WORLD);
   EXPECT_GT(perturbed, 100 * c.tol) << "independent error blind to a perturbation";
-  int size;
-  MPI_Comm_size(PETSC_COMM_WORLD, &size);
+  const int size = nscd_test::world_size();
   PetscCallAbort(PETSC_COMM_WORLD, PetscPrintf(PETSC_COMM_WORLD,
                                                "  [%d ranks] %-26s %-6s%s anderson %2d (races %d) sweeps %6d status %-10s "
                                                "error %.3e (independent %.3e) time %.3fs\n",

@@ -23,6 +23,8 @@
 
 using namespace nscd;
 
+using nscd_test::world_size;
+
 namespace {
 
 const double kPressure = 0.25;
@@ -30,13 +32,6 @@ const double kPressure = 0.25;
 // (the error stagnates at ~1.2e-5 after 50000 sweeps on one rank); the relaxation, warm
 // started, does reach 1e-6.
 const double kTol = 2e-5;
-
-int world_size()
-{
-  int s;
-  MPI_Comm_size(PETSC_COMM_WORLD, &s);
-  return s;
-}
 
 void Configure(Simulation &sim, std::uint64_t seed)
 {
