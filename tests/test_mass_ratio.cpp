@@ -95,9 +95,7 @@ TEST(MassRatio, PackingWithHeavyHalfStaysAtRestUnderP)
   sp.dt = 0.02;
   Simulation sim;
   ASSERT_EQ(SceneBuild(sp, &sim.scene), 0);
-  tight(sim, 1e-6, 20000);
-  sim.solver.check_interval = 20;
-  ASSERT_EQ(sim.run(25), 0);  // relax the compression's overlaps (as Packing.CarriesConfiningPressure)
+  ASSERT_EQ(nscd_test::relax_packing(sim), 0);  // the compression's overlaps (as Packing.CarriesConfiningPressure)
   // Half of the disks 10^3 times heavier; the wall keeps its mass.
   sp.mass_ratio = 1e3;
   ASSERT_GT(SceneApplyMassRatio(sp, &sim.scene), 60);
@@ -108,10 +106,7 @@ TEST(MassRatio, PackingWithHeavyHalfStaysAtRestUnderP)
   EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged);
   EXPECT_LT(sim.last.max_penetration, 1e-3);
   EXPECT_LE(sim.last.max_coulomb, 1e-12);
-  const Region reg = sample_region(sim.scene);
-  const double dy = 4 * sim.scene.p.max_radius();
-  StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, dy);
-  StressParts g = bulk_stress(prof, reg.ylo + 2.5, reg.yhi - 2.5);
+  const StressParts g = nscd_test::packing_bulk_stress(sim, sp.pressure).bulk;
   EXPECT_NEAR(g.total().yy / sp.pressure, 1.0, 0.02);
   std::printf("packing of 240, half 1e3 heavier: %d sweeps, error %.2e, sigma_yy/P %.4f\n", (int)sim.last.solve.sweeps,
               sim.last.solve.error, g.total().yy / sp.pressure);

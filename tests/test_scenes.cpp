@@ -19,35 +19,16 @@ TEST(Packing, CarriesConfiningPressure)
   sp.dt = 0.02;
   Simulation sim;
   ASSERT_EQ(SceneBuild(sp, &sim.scene), 0);
-  // The compression leaves overlaps of ~1e-4 d, whose Signorini correction (u_n = -g/dt)
-  // would add impulses of the order of the static ones: relax with tight solves first,
-  // until the overlaps are gone and the packing is at rest.
-  sim.solver.convergence = Convergence::Natural;
-  sim.solver.tol = 1e-6;
-  sim.solver.max_sweeps = 20000;
-  sim.solver.check_interval = 20;
-  ASSERT_EQ(sim.run(25), 0);
+  // Relax the compression's overlaps with tight solves (nscd_test.hpp), then sigma_yy(y)/P
+  // in stripes of two diameters, 2.5 d away from the walls.
+  nscd_test::BulkStress b;
+  ASSERT_EQ(nscd_test::relax_and_bulk_stress(sim, sp.pressure, &b), 0);
   EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged);
   EXPECT_LT(sim.last.max_penetration, 1e-3);
   EXPECT_LE(sim.last.max_coulomb, 1e-12);
-  const Region reg = sample_region(sim.scene);
-  // Stripes of two diameters: with one diameter the area-weighting of per-particle stress
-  // (Eq. 5.2) alone fluctuates by ~2% stripe to stripe in a sample only 15 d wide.
-  const double dy = 4 * sim.scene.p.max_radius();
-  StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, dy);
-  int checked = 0;
-  double worst = 0;
-  for (int k = 0; k < prof.size(); ++k) {
-    if (prof.y[k] < reg.ylo + 2.5 || prof.y[k] > reg.yhi - 2.5) continue;  // bulk: 2.5 d from the walls
-    // Stripe stress per sample area: sigma_yy(y) = sum_i S_ik sigma_i,yy / (Lx dy).
-    const double syy = prof.area[k] * (prof.sc[k].yy + prof.sf[k].yy + prof.sr[k].yy) / (prof.width * prof.h[k]);
-    worst = std::max(worst, std::abs(syy / sp.pressure - 1));
-    ++checked;
-  }
-  EXPECT_GE(checked, 4);
-  EXPECT_LT(worst, 0.02) << "worst stripe deviation of sigma_yy/P";
-  StressParts g = bulk_stress(prof, reg.ylo + 2.5, reg.yhi - 2.5);
-  EXPECT_NEAR(g.total().yy / sp.pressure, 1.0, 0.01);
+  EXPECT_GE(b.stripes, 4);
+  EXPECT_LT(b.worst, 0.02) << "worst stripe deviation of sigma_yy/P";
+  EXPECT_NEAR(b.bulk.total().yy / sp.pressure, 1.0, 0.01);
   // At rest: the solved velocities are tiny.
   EXPECT_LT(sim.kinetic_energy() / sp.n, 1e-8);
 }
