@@ -121,6 +121,26 @@ TEST(Stability, MixedCriticalFractionDependsOnTheSchedule)
   }
 }
 
+// apgd with the de Saxce term frozen for 50 iterations at a time (-cd_apgd_s_every): the
+// outer fixed point on s must end at a solution of the Coulomb problem (the final error is
+// the Coulomb natural map's), not of the frozen-s one, and keep the cone.
+TEST(Stability, ApgdWithFrozenDeSaxceTermSolvesTheCoulombProblem)
+{
+  Simulation sim;
+  sim.scene = small_packing();
+  sim.solver.type = "apgd";
+  sim.solver.apgd_s_every = 50;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-5;
+  sim.solver.max_sweeps = 50000;
+  ASSERT_EQ(sim.setup(), 0);
+  sim.clear_impulses();
+  ASSERT_EQ(sim.solve_only(), 0);
+  EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged) << "iterations " << sim.last.solve.sweeps;
+  EXPECT_LE(sim.last.solve.error, 1e-5);
+  EXPECT_LE(sim.last.max_coulomb, 1e-12);
+}
+
 TEST(Stability, DivergedStepLeavesTheSceneAsItWas)
 {
   Simulation sim;

@@ -112,6 +112,7 @@ struct AssembledSolveSettings {
   double omega = -1;  // <= 0: the solver's default (nlgs 1, jacobi 1.5 / lambda_max(D^-1 W))
   double boundary_omega = -1;  // nlgs, contacts coupled to another rank (<= 0: automatic)
   PetscInt power_its = 20;
+  PetscInt s_every = 0;    // apgd: de Saxce term frozen for this many iterations (0: every iteration)
   PetscInt anderson = 20;  // nlgs, jacobi: Anderson acceleration over the last m sweeps (0: plain sweeps)
   double divergence_factor = 1e6;   // error > factor * its minimum (or NaN/Inf): diverged
   PetscBool monitor = PETSC_FALSE;  // -cd_monitor: error per sweep on stdout

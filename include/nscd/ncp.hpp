@@ -71,6 +71,8 @@ struct SolverOptions {
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
   std::uint64_t seed = 1;
   double divergence_factor = 1e6;  // error above factor * its minimum -> diverged
+  PetscInt apgd_power_its = 20;    // apgd: power iterations for lambda_max(W)
+  PetscInt apgd_s_every = 0;       // apgd: de Saxce term frozen for this many iterations (0: never frozen)
   PetscBool monitor = PETSC_FALSE;
 };
 

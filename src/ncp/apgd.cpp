@@ -185,9 +185,12 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
   double n_glob = 0;
   PetscCall(NcpCountRows(P, st, &n_glob));
   if (n_glob == 0) PetscFunctionReturn(0);
-  PetscInt power_its = 20;
-  PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_apgd_power_its", &power_its, nullptr));
-  PetscCheck(power_its >= 1, P.comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_power_its must be >= 1");
+  const PetscInt power_its = o.apgd_power_its;
+  // -cd_apgd_s_every K > 0: the de Saxce term s = mu |u_t| is frozen for K iterations at a
+  // time (then recomputed from the iterate, and the momentum restarted). With s fixed the
+  // problem is a convex cone QP, on which APGD converges; the outer loop is a fixed point
+  // on s. 0 (default): s from the current velocities in every iteration.
+  const PetscInt s_every = o.apgd_s_every;
 
   double t_start = MPI_Wtime();
   double lambda = 0;
@@ -212,6 +215,7 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
 
   // Admissible start: the warm start projected on the cones.
   std::vector<double> x0(2 * (size_t)n), ux(2 * (size_t)n), ux0(2 * (size_t)n), best(2 * (size_t)n);
+  std::vector<double> s_frozen(s_every > 0 && P.friction ? (size_t)n : 0);
   for (PetscInt m = 0; m < n; ++m) {
     const ContactRow &k = R.row(m);
     double rn = k.rn, rt = P.friction ? k.rt : 0.0;
@@ -246,7 +250,12 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
     const double t1 = MPI_Wtime();
     st->time_sweeps += t1 - t0;
     if (check) PetscCallMPI(MPI_Allreduce(l, g, 3, MPI_DOUBLE, MPI_SUM, P.comm));
-    if (k > 0) {
+    const bool refresh_s = !s_frozen.empty() && k % s_every == 0;
+    if (refresh_s) {
+      for (PetscInt m = 0; m < n; ++m) s_frozen[m] = R.mu(m) * std::abs(ux[2 * m + 1]);
+      dot = 1;  // restart the momentum: the map changed
+    }
+    if (k > 0 || refresh_s) {
       // Nesterov's coefficients; adaptive (gradient) restart when g_{k-1}.(x_k - x_{k-1}) > 0.
       const double theta_new = 0.5 * (-theta * theta + theta * std::sqrt(theta * theta + 4));
       if (dot > 0) {
@@ -303,7 +312,7 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
         ut += beta * (ut - ux0[2 * m + 1]);
       }
       const double mu = R.mu(m);
-      const double gn = un + mu * std::abs(ut), gt = P.friction ? ut : 0.0;
+      const double gn = un + (s_frozen.empty() ? mu * std::abs(ut) : s_frozen[m]), gt = P.friction ? ut : 0.0;
       double rn = yn - t * gn, rt = yt - t * gt;
       project_cone(mu, rn, rt);
       dot += gn * (rn - xn) + gt * (rt - xt);

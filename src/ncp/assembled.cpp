@@ -1207,6 +1207,9 @@ PetscErrorCode solve_apgd(const AssembledProblem &P, const AssembledSolveSetting
   PetscCall(op.exchange(x));
   PetscCall(op.exchange(y));
   std::vector<double> ux(n), g(n), xnew(n), best_r(n), best_u(n);
+  // -cd_apgd_s_every K > 0: s = mu |u_t| frozen for K iterations (a convex cone QP between
+  // refreshes), then recomputed at x and the momentum restarted: a fixed point on s.
+  std::vector<double> sfrozen(s.s_every > 0 ? (size_t)nb : 0);
   double theta = 1, best_err = std::numeric_limits<double>::infinity();
   Stopper stop(s, P.comm, "apgd");
   for (PetscInt k = 0;; ++k) {
@@ -1223,13 +1226,23 @@ PetscErrorCode solve_apgd(const AssembledProblem &P, const AssembledSolveSetting
     res->sweeps = k;
     if (done) break;
     PetscCall(PetscLogEventBegin(ev_sweep, 0, 0, 0, 0));
+    if (!sfrozen.empty() && k % s.s_every == 0) {
+      for (PetscInt c = 0; c < nb; ++c) {
+        double nt = 0;
+        for (PetscInt a = 1; a < d; ++a) nt += ux[c * d + a] * ux[c * d + a];
+        sfrozen[c] = op.mu[c] * std::sqrt(nt);
+      }
+      std::copy(x.a.begin(), x.a.begin() + n, y.a.begin());  // restart: the map changed
+      theta = 1;
+      PetscCall(op.exchange(y));
+    }
     // Gradient of the de Saxce map at y, projected step.
     op.apply(y.a.data(), g.data());
     for (PetscInt c = 0; c < nb; ++c) {
       double *gc = &g[c * d];
       double nt = 0;
       for (PetscInt a = 1; a < d; ++a) nt += gc[a] * gc[a];
-      gc[0] += op.mu[c] * std::sqrt(nt);
+      gc[0] += sfrozen.empty() ? op.mu[c] * std::sqrt(nt) : sfrozen[c];
       for (PetscInt a = 0; a < d; ++a) xnew[c * d + a] = y.a[c * d + a] - t * gc[a];
       project(d, op.mu[c], &xnew[c * d]);
     }
@@ -1501,6 +1514,8 @@ PetscErrorCode assembled_settings_from_options(MPI_Comm comm, AssembledSolveSett
                              "assembled_solve", bomega, &bomega, nullptr));
   PetscCall(PetscOptionsInt("-apgd_power_its", "Power iterations for L = lambda_max(W) (apgd)", "assembled_solve",
                             s->power_its, &s->power_its, nullptr));
+  PetscCall(PetscOptionsInt("-apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)",
+                            "assembled_solve", s->s_every, &s->s_every, nullptr));
   PetscCall(PetscOptionsInt("-anderson", "nlgs, jacobi: Anderson acceleration over the last m sweeps (0: plain sweeps)",
                             "assembled_solve", s->anderson, &s->anderson, nullptr));
   PetscCall(PetscOptionsReal("-divergence_factor", "Error growth over its minimum that counts as divergence",
@@ -1524,6 +1539,7 @@ PetscErrorCode assembled_settings_from_options(MPI_Comm comm, AssembledSolveSett
   PetscCheck(omega < 2 && bomega < 2, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_omega and -cd_nlgs_boundary_omega must be < 2");
   PetscCheck(divf > 1, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_divergence_factor must be > 1");
   PetscCheck(s->power_its >= 1, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_power_its must be >= 1");
+  PetscCheck(s->s_every >= 0, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_s_every must be >= 0");
   PetscCheck(s->anderson >= 0 && s->anderson <= 100, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_anderson must be in [0, 100]");
   PetscFunctionReturn(0);
 }

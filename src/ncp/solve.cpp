@@ -543,6 +543,8 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCall(PetscOptionsBool("-cd_mixed_redraw", "Draw the mixed update's parallel set anew every sweep (default: once per solve)", "NcpSolve", o->mixed_redraw, &o->mixed_redraw, &set));
   PetscCall(PetscOptionsReal("-cd_divergence_factor", "Error growth over its minimum that counts as divergence", "NcpSolve", o->divergence_factor, &o->divergence_factor, &set));
   PetscCall(PetscOptionsInt("-cd_solver_seed", "Seed of the random sweep order", "NcpSolve", seed, &seed, &set));
+  PetscCall(PetscOptionsInt("-cd_apgd_power_its", "apgd: power iterations for lambda_max(W)", "NcpSolve", o->apgd_power_its, &o->apgd_power_its, &set));
+  PetscCall(PetscOptionsInt("-cd_apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)", "NcpSolve", o->apgd_s_every, &o->apgd_s_every, &set));
   PetscCall(PetscOptionsBool("-cd_monitor", "Print the convergence of every solve", "NcpSolve", o->monitor, &o->monitor, &set));
   PetscOptionsEnd();
   o->type = type;
@@ -561,6 +563,8 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCheck(o->max_sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_max_sweeps %" PetscInt_FMT " must be >= 1", o->max_sweeps);
   PetscCheck(o->check_interval >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_check_interval must be >= 1");
   PetscCheck(o->block_size >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_block_size must be >= 1");
+  PetscCheck(o->apgd_power_its >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_power_its must be >= 1");
+  PetscCheck(o->apgd_s_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_s_every must be >= 0");
   PetscCheck(o->parallel_fraction >= 0 && o->parallel_fraction <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_parallel_fraction %g must lie in [0, 1]", o->parallel_fraction);
   PetscFunctionReturn(0);
 }
