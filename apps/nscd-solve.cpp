@@ -126,7 +126,14 @@ PetscErrorCode run()
   out += ", \"time\": " + num(res.time);
   out += ", \"tol\": " + num(s.tol);
   out += ", \"edge_cut\": " + std::to_string(P.edge_cut);
-  if (res.solver == "nlgs" || res.solver == "jacobi") out += ", \"omega\": " + num(res.omega);
+  if (res.solver == "nlgs" || res.solver == "jacobi") {
+    out += ", \"omega\": " + num(res.omega);
+    out += ", \"anderson\": " + std::to_string(res.anderson);
+    out += ", \"anderson_restarts\": " + std::to_string(res.anderson_restarts);
+    out += ", \"anderson_races\": " + std::to_string(res.anderson_races);
+    out += ", \"anderson_off_sweep\": " + std::to_string(res.anderson_off_sweep);
+  }
+  if (res.solver == "apgd") out += ", \"apgd_s_every\": " + std::to_string(s.s_every);
   if (res.solver == "nlgs" && size > 1)
     out += ", \"boundary_contacts\": " + std::to_string(res.boundary_contacts) +
            ", \"boundary_omega\": " + num(res.boundary_omega);

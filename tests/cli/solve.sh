@@ -17,6 +17,8 @@ d = json.loads(sys.stdin.read())
 need = ["contacts", "dim", "solver", "ranks", "sweeps", "error", "error_siconos", "time", "status"]
 miss = [k for k in need if k not in d]
 assert not miss, miss
+if d["solver"] in ("nlgs", "jacobi"):
+    assert all(k in d for k in ("omega", "anderson", "anderson_restarts", "anderson_races", "anderson_off_sweep")), d
 assert d["status"] == "converged" and d["error"] <= float(sys.argv[1]), (d["status"], d["error"])
 assert d["ranks"] == int(sys.argv[2])
 print("ok: %s %s np=%d sweeps=%d error=%.2e" % (sys.argv[3], d["solver"], d["ranks"], d["sweeps"], d["error"]))
@@ -28,6 +30,8 @@ for np in 1 3; do
   check $np fc2d-siconos-problem00071.hdf5 apgd 1e-8
   check $np fc3d-lmgc90-periobox-60.hdf5 nlgs 1e-6
   check $np fc3d-fclib-boxes-stack-48.hdf5 apgd 1e-6
+  check $np fc3d-fclib-boxes-stack-48.hdf5 nlgs 1e-6
+  check $np fc3d-fclib-boxes-stack-48.hdf5 jacobi 1e-6
 done
 # Save, then restart from the saved solution: converged at once.
 "$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_tol 1e-10 -cd_save "$T/sol.hdf5" > /dev/null || { echo "FAIL: save"; fail=1; }
