@@ -38,6 +38,10 @@ struct ImpulseMemory {
 
 private:
   mutable std::vector<Rec> scratch_, scratch2_;  // kept between steps (no page faults per step)
+  // scratch_ holds the rows of the last recall sorted by key: the store of the same rows
+  // needs no sort (it checks the keys and falls back to sorting if the rows changed).
+  mutable bool sorted_ = false;
+  bool store_from_recall(const Contacts &c, bool owned_only);
 };
 
 // Largest speed |v| + |w| r of the given particles, and of the walls.
@@ -48,6 +52,31 @@ double max_speed(const Scene &s);
 // reorder and mark ownership afterwards.
 PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
                                DetectStats *st);
+
+// Detection with the ownership of every row decided as it is found (the distributed step,
+// distribute.cpp): on return the pair rows [0, n_owned) are this rank's in detection order
+// and the rest, in detection order too, are foreign rows (a body native here, the row owned
+// by own.foreign_owner[k - n_owned]); rows of two ghosts not owned here are dropped, and so
+// are the wall rows of ghosts. The same rows in the same order as detect_contacts followed by
+// a partition of the rows, without a second pass that copies every row.
+struct PairOwnership {
+  PetscInt n_native = 0;
+  int rank = 0;
+  // A row with a native that was sent as a ghost to nobody (sent[k] == 0) is owned here
+  // (geometric partitions); nullptr: no such rule.
+  const char *sent = nullptr;
+  bool native_pairs_owned = false;  // a row of two natives is owned here (graph partitions)
+  // The owner rank of every other row.
+  int (*owner)(void *ctx, const ContactRow &row, double gap, std::uint64_t key) = nullptr;
+  void *ctx = nullptr;
+  // Out: the owner of each foreign row; with sent: the owned rows that have a ghost or a
+  // sent native (every other owned row touches neither a ghost nor a foreign row's body).
+  std::vector<int> foreign_owner;
+  std::vector<PetscInt> boundary_rows;
+  ContactList foreign;  // scratch (kept between steps)
+};
+PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOptions &o, double range,
+                                     DetectStats *st, PairOwnership &own);
 
 // Brute-force O(N^2) reference (tests).
 void detect_brute_force(const Scene &s, Contacts &c, double range);

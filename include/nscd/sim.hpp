@@ -14,6 +14,7 @@ namespace nscd {
 
 struct StageEvents {
   PetscLogEvent detect, assemble, solve, integrate, output, measure, decompose, store;
+  PetscLogEvent diagnostics, stepped;  // penetration/Coulomb check; decomposer's load-balance test
 };
 PetscErrorCode RegisterEvents(StageEvents **ev);
 

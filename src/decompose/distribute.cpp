@@ -1,6 +1,7 @@
 // The distributed step (distribute.hpp): ghosts, contact ownership, PetscSF ghost
 // updates, migration and load balancing (thesis 9.4.1-9.4.3).
 #include "nscd/distribute.hpp"
+#include "nscd/detect.hpp"
 #include "nscd/kernels.hpp"
 
 #include <algorithm>
@@ -130,37 +131,6 @@ PetscErrorCode allgatherv(MPI_Comm comm, const std::vector<T> &mine, std::vector
   PetscFunctionReturn(0);
 }
 
-// Reorders the detection arrays of a contact list: rows `order` (old indices), the first
-// n_owned of them owned. `scratch` receives the old arrays (their memory is reused by the
-// next call: no fresh pages every step).
-void reorder(ContactList &L, const std::vector<PetscInt> &order, PetscInt n_owned, ContactList &scratch)
-{
-  const size_t n = order.size();
-  scratch.row.resize(n);
-  scratch.key.resize(n);
-  scratch.gap.resize(n);
-  for (size_t k = 0; k < n; ++k) {
-    scratch.row[k] = L.row[order[k]];
-    scratch.key[k] = L.key[order[k]];
-    scratch.gap[k] = L.gap[order[k]];
-  }
-  auto sub = [&](std::vector<double> &v, std::vector<double> &w) {
-    if (v.empty()) { w.clear(); return; }
-    w.resize(n);
-    for (size_t k = 0; k < n; ++k) w[k] = v[order[k]];
-  };
-  sub(L.tr, scratch.tr);
-  sub(L.iWrr, scratch.iWrr);
-  sub(L.mu, scratch.mu);
-  L.row.swap(scratch.row);
-  L.key.swap(scratch.key);
-  L.gap.swap(scratch.gap);
-  L.tr.swap(scratch.tr);
-  L.iWrr.swap(scratch.iWrr);
-  L.mu.swap(scratch.mu);
-  L.n_owned = n_owned;
-}
-
 } // namespace
 
 struct Distributed::Impl {
@@ -180,8 +150,7 @@ struct Distributed::Impl {
 
   std::vector<int> ghost_owner;  // per ghost (index - n_native)
   std::vector<char> sent;        // per native: sent as a ghost to some rank this step
-  ContactList scratch_pp, scratch_pw;     // reorder buffers (reused)
-  std::vector<PetscInt> order_buf, foreign_buf, keep_buf;
+  PairOwnership own;                      // detection with ownership (its buffers are reused)
   std::vector<char> has_foreign_buf;
   // Particle SF: roots = natives sent as ghosts (compact), leaves = ghosts.
   PetscSF psf = nullptr;
@@ -272,15 +241,6 @@ struct Distributed::Impl {
     PartitionResult res;
     PetscCall(D.part_->partition(pb, &res));
     PetscFunctionReturn(0);
-  }
-
-  int contact_owner_geometric(const Scene &s, const ContactList &L, PetscInt k) const
-  {
-    const Particles &p = s.p;
-    const ContactRow &row = L.row[k];
-    const double h = p.r[row.i] + 0.5 * L.gap[k];
-    const double px = s.box.wrap_x(p.x[row.i] + row.nx * h), py = p.y[row.i] + row.ny * h;
-    return D.part_->owner(px, py);
   }
 
   // ----------------------------------------------------------------------------------
@@ -447,75 +407,83 @@ struct Distributed::Impl {
 
   int particle_owner(const Particles &p, PetscInt k) const { return k < p.n_native ? rank : ghost_owner[k - p.n_native]; }
 
-  PetscErrorCode classify(Simulation &sim, PetscInt *n_boundary)
+  // The owner of a pair row that the detection cannot give to this rank at once.
+  int row_owner(const Scene &s, const ContactRow &row, double gap, std::uint64_t key) const
+  {
+    const Particles &p = s.p;
+    const int oi = particle_owner(p, row.i), oj = particle_owner(p, row.j);
+    if (geometric) {
+      // The middle of the gap.
+      const double h = p.r[row.i] + 0.5 * gap;
+      const double px = s.box.wrap_x(p.x[row.i] + row.nx * h), py = p.y[row.i] + row.ny * h;
+      int o = D.part_->owner(px, py);
+      // A contact whose position lies with a third rank (near a domain corner) would be
+      // updated in parallel with both its bodies: give it to the first body's owner.
+      if (!D.opt_.strict_position && o != oi && o != oj) o = oi;
+      return o;
+    }
+    if (oi != oj && std::binary_search(exceptions.begin(), exceptions.end(), key)) return oj;
+    return oi;
+  }
+  struct OwnerCtx {
+    const Impl *I;
+    const Scene *s;
+  };
+  static int owner_cb(void *ctx, const ContactRow &row, double gap, std::uint64_t key)
+  {
+    const OwnerCtx *c = (const OwnerCtx *)ctx;
+    return c->I->row_owner(*c->s, row, gap, key);
+  }
+
+  // Detection among natives and ghosts with the ownership of every row (owned rows first,
+  // then the foreign rows: rows of this rank's natives owned by another rank).
+  // Geometric: a native sent to nobody is farther than l from every other domain, so the
+  // middle of any of its gaps (within r_max + range / 2 < l) lies in this domain: its rows
+  // are owned without a lookup. Graph: a row goes with its first body, except the
+  // partitioner's exceptions.
+  PetscErrorCode detect_owned(Simulation &sim, double range, DetectStats *ds)
   {
     PetscFunctionBeginUser;
     Scene &s = sim.scene;
-    Particles &p = s.p;
-    Contacts &c = sim.contacts;
-    const PetscInt nn = p.n_native;
-    ContactList &pp = c.pp;
-    std::vector<PetscInt> &owned = order_buf, &foreign = foreign_buf;
-    owned.clear();
-    foreign.clear();
-    foreign_owner.clear();
-    owned.reserve(pp.size());
-    const bool have_sent = (PetscInt)sent.size() == nn;
-    for (PetscInt k = 0; k < pp.size(); ++k) {
-      const ContactRow &row = pp.row[k];
-      const bool ni = row.i < nn, nj = row.j < nn;
-      int o;
-      if (geometric) {
-        // A native sent to nobody is farther than l from every other domain, so the
-        // middle of any of its gaps (within r_max + range / 2 < l) lies in this domain.
-        if (have_sent && ((ni && !sent[row.i]) || (nj && !sent[row.j]))) {
-          owned.push_back(k);
-          continue;
-        }
-        o = contact_owner_geometric(s, pp, k);
-        if (!D.opt_.strict_position) {
-          // A contact whose position lies with a third rank (near a domain corner) would
-          // be updated in parallel with both its bodies: give it to the first body's owner.
-          const int oi = particle_owner(p, row.i), oj = particle_owner(p, row.j);
-          if (o != oi && o != oj) o = oi;
-        }
-      } else {
-        const int oi = particle_owner(p, row.i), oj = particle_owner(p, row.j);
-        o = oi;
-        if (oi != oj && std::binary_search(exceptions.begin(), exceptions.end(), pp.key[k])) o = oj;
-      }
-      if (o == rank) owned.push_back(k);
-      else if (ni || nj) {
-        foreign.push_back(k);
-        foreign_owner.push_back(o);
-      }
-    }
-    // Boundary contacts: owned ones touching a ghost, or a native that has a foreign row.
+    const PetscInt nn = s.p.n_native;
+    OwnerCtx ctx{this, &s};
+    own.n_native = nn;
+    own.rank = rank;
+    own.sent = geometric && (PetscInt)sent.size() == nn ? sent.data() : nullptr;
+    own.native_pairs_owned = !geometric;
+    own.owner = owner_cb;
+    own.ctx = &ctx;
+    PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own));
+    own.ctx = nullptr;
+    foreign_owner.swap(own.foreign_owner);
+    PetscFunctionReturn(0);
+  }
+
+  // The number of boundary contacts: owned ones touching a ghost, or a native that has a
+  // foreign row.
+  PetscErrorCode count_boundary(Simulation &sim, PetscInt *n_boundary)
+  {
+    PetscFunctionBeginUser;
+    const PetscInt nn = sim.scene.p.n_native;
+    const ContactList &pp = sim.contacts.pp, &pw = sim.contacts.pw;
     std::vector<char> &has_foreign = has_foreign_buf;
     has_foreign.assign(nn, 0);
-    for (PetscInt k : foreign) {
+    for (PetscInt k = pp.n_owned; k < pp.size(); ++k) {
       if (pp.row[k].i < nn) has_foreign[pp.row[k].i] = 1;
       if (pp.row[k].j < nn) has_foreign[pp.row[k].j] = 1;
     }
-    PetscInt nb = 0;
-    for (PetscInt k : owned) {
+    auto boundary = [&](PetscInt k) {
       const PetscInt i = pp.row[k].i, j = pp.row[k].j;
-      if (i >= nn || j >= nn || has_foreign[i] || has_foreign[j]) ++nb;
-    }
-    const PetscInt n_owned = (PetscInt)owned.size();
-    owned.insert(owned.end(), foreign.begin(), foreign.end());
-    reorder(pp, owned, n_owned, scratch_pp);
-    // Wall contacts: owned by the particle's owner; a ghost's are dropped.
-    ContactList &pw = c.pw;
-    std::vector<PetscInt> &keep = keep_buf;
-    keep.clear();
-    keep.reserve(pw.size());
-    for (PetscInt k = 0; k < pw.size(); ++k)
-      if (pw.row[k].i < nn) {
-        keep.push_back(k);
-        if (has_foreign[pw.row[k].i]) ++nb;
-      }
-    reorder(pw, keep, (PetscInt)keep.size(), scratch_pw);
+      return i >= nn || j >= nn || has_foreign[i] || has_foreign[j];
+    };
+    PetscInt nb = 0;
+    // With the geometric rule only a sent native can have a foreign row: the candidates
+    // are the owned rows with a ghost or a sent native (O(boundary)).
+    if (own.sent)
+      for (PetscInt k : own.boundary_rows) nb += boundary(k);
+    else
+      for (PetscInt k = 0; k < pp.n_owned; ++k) nb += boundary(k);
+    for (PetscInt k = 0; k < pw.size(); ++k) nb += has_foreign[pw.row[k].i];
     *n_boundary = nb;
     PetscFunctionReturn(0);
   }
@@ -534,8 +502,12 @@ struct Distributed::Impl {
     // touching a ghost can be asked for (O(boundary), not a sort of every owned row).
     const PetscInt nn = sim.scene.p.n_native;
     std::vector<std::pair<std::uint64_t, PetscInt>> byk;
-    for (PetscInt k = 0; k < nown; ++k)
+    auto candidate = [&](PetscInt k) {
       if (pp.row[k].i >= nn || pp.row[k].j >= nn) byk.emplace_back(pp.key[k], k);
+    };
+    // The detection listed the owned rows with a ghost (among others): no pass over all.
+    if (own.sent) for (PetscInt k : own.boundary_rows) candidate(k);
+    else for (PetscInt k = 0; k < nown; ++k) candidate(k);
     std::sort(byk.begin(), byk.end());
     std::vector<PetscInt> rootidx(byk.size(), -1);  // by position in byk
     croot.clear();
@@ -719,21 +691,34 @@ struct Distributed::Impl {
     for (size_t q = 0; q < recv.size(); ++q) unpack(recv[q], p, keep + (PetscInt)q);
     p.n_native = p.size();
     if (!mrecv.empty()) {
-      std::vector<MemRec> all(mem.key.size());
-      for (size_t e = 0; e < mem.key.size(); ++e) all[e] = MemRec{mem.key[e], mem.rn[e], mem.rt[e], e < mem.tr.size() ? mem.tr[e] : 0.0};
-      all.insert(all.end(), mrecv.begin(), mrecv.end());
-      std::stable_sort(all.begin(), all.end(), [](const MemRec &a, const MemRec &b) { return a.key < b.key; });
-      all.erase(std::unique(all.begin(), all.end(), [](const MemRec &a, const MemRec &b) { return a.key == b.key; }), all.end());
-      mem.key.resize(all.size());
-      mem.rn.resize(all.size());
-      mem.rt.resize(all.size());
-      mem.tr.resize(all.size());
-      for (size_t e = 0; e < all.size(); ++e) {
-        mem.key[e] = all[e].key;
-        mem.rn[e] = all[e].rn;
-        mem.rt[e] = all[e].rt;
-        mem.tr[e] = all[e].tr;
+      // The memory is sorted by key: sort the arrivals only and merge them in (a key
+      // already known here keeps its own value, as with a stable sort of both followed by
+      // a unique). The impulses are not reordered at all: only the positions change.
+      std::stable_sort(mrecv.begin(), mrecv.end(), [](const MemRec &a, const MemRec &b) { return a.key < b.key; });
+      const size_t n0 = mem.key.size();
+      if (mem.tr.size() < n0) mem.tr.resize(n0, 0.0);
+      std::vector<std::uint64_t> key;
+      std::vector<double> rn, rt, tr;
+      key.reserve(n0 + mrecv.size());
+      rn.reserve(n0 + mrecv.size());
+      rt.reserve(n0 + mrecv.size());
+      tr.reserve(n0 + mrecv.size());
+      size_t a = 0, b = 0;
+      while (a < n0 || b < mrecv.size()) {
+        std::uint64_t k;
+        double vn, vt, vr;
+        if (b == mrecv.size() || (a < n0 && mem.key[a] <= mrecv[b].key)) {
+          k = mem.key[a]; vn = mem.rn[a]; vt = mem.rt[a]; vr = mem.tr[a]; ++a;
+        } else {
+          k = mrecv[b].key; vn = mrecv[b].rn; vt = mrecv[b].rt; vr = mrecv[b].tr; ++b;
+        }
+        if (!key.empty() && key.back() == k) continue;  // the first of equal keys stays
+        key.push_back(k); rn.push_back(vn); rt.push_back(vt); tr.push_back(vr);
       }
+      mem.key.swap(key);
+      mem.rn.swap(rn);
+      mem.rt.swap(rt);
+      mem.tr.swap(tr);
     }
     PetscFunctionReturn(0);
   }
@@ -916,9 +901,7 @@ PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o)
     std::vector<std::pair<PetscInt, int>> gd;
     PetscCall(I.dests_directory(s, gd));
     PetscCall(I.make_ghosts(s, gd));
-    PetscCall(detect_contacts(s, sim.contacts, sim.detect_opts, range, nullptr));
-    PetscInt nb;
-    PetscCall(I.classify(sim, &nb));
+    PetscCall(I.detect_owned(sim, range, nullptr));
     PetscCall(I.repartition(sim));
     stats_.n_repartition = 0;
     p.resize(p.n_native);
@@ -979,11 +962,11 @@ PetscErrorCode Distributed::detect(Simulation &sim, double range, double cell, D
   // Detection among natives and ghosts, ownership, order.
   const double tc0 = MPI_Wtime();
   PetscCall(PetscLogEventBegin(I.dev->detect, 0, 0, 0, 0));
-  PetscCall(detect_contacts(s, sim.contacts, sim.detect_opts, range, ds));
+  PetscCall(I.detect_owned(sim, range, ds));
   PetscCall(PetscLogEventEnd(I.dev->detect, 0, 0, 0, 0));
   PetscCall(PetscLogEventBegin(I.dev->classify, 0, 0, 0, 0));
   PetscInt nb = 0;
-  PetscCall(I.classify(sim, &nb));
+  PetscCall(I.count_boundary(sim, &nb));
   PetscCall(PetscLogEventEnd(I.dev->classify, 0, 0, 0, 0));
   I.t_compute = MPI_Wtime() - tc0;
   I.cu = s.has_rolling() ? 3 : 2;

@@ -12,8 +12,14 @@ double max_speed(const Scene &s)
   double v = 0;
   const Particles &p = s.p;
   for (PetscInt k = 0; k < p.size(); ++k) {
-    const double sp = std::hypot(p.vx[k] + s.dt * s.gx, p.vy[k] + s.dt * s.gy) + std::abs(p.w[k]) * p.r[k];
-    v = std::max(v, sp);
+    const double ax = p.vx[k] + s.dt * s.gx, ay = p.vy[k] + s.dt * s.gy, rot = std::abs(p.w[k]) * p.r[k];
+    // std::hypot is slow (most of this loop): a particle gets the exact value only when an
+    // upper bound of its speed may reach the running maximum, so the result is the same.
+    // sqrt(ax^2 + ay^2) is within a few ulp of hypot; |ax| + |ay| bounds it when the
+    // squares could underflow; inf and nan take the exact branch.
+    const double h2 = ax * ax + ay * ay;
+    const double ub = (h2 > 1e-290 ? std::sqrt(h2) : std::abs(ax) + std::abs(ay)) + rot;
+    if (!(ub * (1 + 1e-12) <= v)) v = std::max(v, std::hypot(ax, ay) + rot);
   }
   for (const Wall &wl : s.walls) {
     double vn = wl.v_normal + (wl.free() ? s.dt * wl.force / wl.mass : 0.0);
@@ -24,9 +30,11 @@ double max_speed(const Scene &s)
 
 namespace {
 
-// Appends a pair contact if the gap is below range. i gets the smaller global id so the
-// key and the normal's orientation do not depend on the rank or the storage order.
-inline void try_pair(const Scene &s, PetscInt a, PetscInt b, double range, ContactList &L)
+// Passes a pair contact to sink(row, gap, key) if the gap is below range. i gets the smaller
+// global id so the key and the normal's orientation do not depend on the rank or the
+// storage order.
+template <class Sink>
+inline void try_pair(const Scene &s, PetscInt a, PetscInt b, double range, Sink &sink)
 {
   const Particles &p = s.p;
   if (p.gid[a] > p.gid[b]) std::swap(a, b);
@@ -42,15 +50,49 @@ inline void try_pair(const Scene &s, PetscInt a, PetscInt b, double range, Conta
   row.j = (std::int32_t)b;
   row.nx = dx / d;
   row.ny = dy / d;
-  L.row.push_back(row);
-  L.gap.push_back(d - rs);
-  L.key.push_back(contact_key(p.gid[a], p.gid[b]));
+  sink(row, d - rs, contact_key(p.gid[a], p.gid[b]));
 }
 
-void detect_walls(const Scene &s, double range, ContactList &L)
+inline void push_row(ContactList &L, const ContactRow &row, double gap, std::uint64_t key)
+{
+  L.row.push_back(row);
+  L.gap.push_back(gap);
+  L.key.push_back(key);
+}
+
+// Every pair into one list.
+struct AllSink {
+  ContactList &L;
+  void operator()(const ContactRow &row, double gap, std::uint64_t key) { push_row(L, row, gap, key); }
+};
+
+// Owned pairs into L, foreign ones into own.foreign (PairOwnership).
+struct OwnSink {
+  ContactList &L;
+  PairOwnership &o;
+  void operator()(const ContactRow &row, double gap, std::uint64_t key)
+  {
+    const PetscInt nn = o.n_native;
+    const bool ni = row.i < nn, nj = row.j < nn;
+    int owner = o.rank;
+    if (o.sent && ((ni && !o.sent[row.i]) || (nj && !o.sent[row.j]))) {
+    } else if (o.native_pairs_owned && ni && nj) {
+    } else owner = o.owner(o.ctx, row, gap, key);
+    if (owner == o.rank) {
+      if (o.sent && (!ni || !nj || o.sent[row.i] || o.sent[row.j])) o.boundary_rows.push_back(L.size());
+      push_row(L, row, gap, key);
+    } else if (ni || nj) {
+      push_row(o.foreign, row, gap, key);
+      o.foreign_owner.push_back(owner);
+    }
+  }
+};
+
+// Wall contacts of the particles [0, n).
+void detect_walls(const Scene &s, double range, ContactList &L, PetscInt n)
 {
   const Particles &p = s.p;
-  for (PetscInt k = 0; k < p.size(); ++k) {
+  for (PetscInt k = 0; k < n; ++k) {
     for (size_t wi = 0; wi < s.walls.size(); ++wi) {
       const Wall &wl = s.walls[wi];
       const double c = wl.axis == 1 ? p.y[k] : p.x[k];
@@ -104,8 +146,10 @@ Grid make_grid(const Scene &s, double cell)
 
 } // namespace
 
-PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                               DetectStats *st)
+namespace {
+
+template <class Sink>
+PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o, double range, DetectStats *st, Sink &sink)
 {
   PetscFunctionBeginUser;
   const Particles &p = s.p;
@@ -119,19 +163,26 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
   if (n > 0) {
     Grid g = make_grid(s, cell);
     const PetscInt ncell = g.ncx * g.ncy;
-    std::vector<PetscInt> start(ncell + 1, 0), idx(n), cellof(n);
+    // Cell lists in buffers kept between calls (fresh pages every step cost page faults).
+    static std::vector<PetscInt> start, idx, cellof, fill;
+    start.assign(ncell + 1, 0);
+    idx.resize(n);
+    cellof.resize(n);
     for (PetscInt k = 0; k < n; ++k) {
       cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
       start[cellof[k] + 1]++;
     }
     for (PetscInt k = 0; k < ncell; ++k) start[k + 1] += start[k];
-    {
-      std::vector<PetscInt> fill(start.begin(), start.end() - 1);
-      for (PetscInt k = 0; k < n; ++k) idx[fill[cellof[k]]++] = k;
+    fill.assign(start.begin(), start.end() - 1);
+    for (PetscInt k = 0; k < n; ++k) idx[fill[cellof[k]]++] = k;
+    // Room for 3 contacts per particle, with headroom: a capacity of exactly 3 n would be
+    // reallocated (and its pages faulted in again) whenever n grows by one.
+    const size_t need = 3 * (size_t)n;
+    if (c.pp.row.capacity() < need) {
+      c.pp.row.reserve(need + need / 4);
+      c.pp.key.reserve(need + need / 4);
+      c.pp.gap.reserve(need + need / 4);
     }
-    c.pp.row.reserve(3 * n);
-    c.pp.key.reserve(3 * n);
-    c.pp.gap.reserve(3 * n);
     // Half stencil: self, east, north-west, north, north-east.
     const int sx[4] = {1, -1, 0, 1}, sy[4] = {0, 1, 1, 1};
     for (PetscInt cy = 0; cy < g.ncy; ++cy) {
@@ -139,7 +190,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
         const PetscInt cc = cy * g.ncx + cx;
         for (PetscInt a = start[cc]; a < start[cc + 1]; ++a)
           for (PetscInt b = a + 1; b < start[cc + 1]; ++b) {
-            try_pair(s, idx[a], idx[b], range, c.pp);
+            try_pair(s, idx[a], idx[b], range, sink);
             ++tested;
           }
         if (g.ncx == 1 && g.periodic) {
@@ -147,7 +198,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
           if (cy + 1 < g.ncy) {
             const PetscInt nc = (cy + 1) * g.ncx;
             for (PetscInt a = start[cc]; a < start[cc + 1]; ++a)
-              for (PetscInt b = start[nc]; b < start[nc + 1]; ++b) { try_pair(s, idx[a], idx[b], range, c.pp); ++tested; }
+              for (PetscInt b = start[nc]; b < start[nc + 1]; ++b) { try_pair(s, idx[a], idx[b], range, sink); ++tested; }
           }
           continue;
         }
@@ -162,7 +213,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
           const PetscInt nc = ny * g.ncx + nx;
           for (PetscInt a = start[cc]; a < start[cc + 1]; ++a)
             for (PetscInt b = start[nc]; b < start[nc + 1]; ++b) {
-              try_pair(s, idx[a], idx[b], range, c.pp);
+              try_pair(s, idx[a], idx[b], range, sink);
               ++tested;
             }
         }
@@ -170,20 +221,54 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
     }
     if (st) { st->cell = cell; st->ncx = g.ncx; st->ncy = g.ncy; }
   }
-  detect_walls(s, range, c.pw);
-  c.pp.n_owned = c.pp.size();
-  c.pw.n_owned = c.pw.size();
   if (st) { st->range = range; st->pairs_tested = tested; }
   PetscFunctionReturn(0);
 }
+
+} // namespace
+
+PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
+                               DetectStats *st)
+{
+  PetscFunctionBeginUser;
+  AllSink sink{c.pp};
+  PetscCall(detect_pairs(s, c, o, range, st, sink));
+  detect_walls(s, range, c.pw, s.p.size());
+  c.pp.n_owned = c.pp.size();
+  c.pw.n_owned = c.pw.size();
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOptions &o, double range,
+                                     DetectStats *st, PairOwnership &own)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(own.owner, PETSC_COMM_SELF, PETSC_ERR_ARG_NULL, "detect_contacts_owned without an owner function");
+  own.foreign_owner.clear();
+  own.boundary_rows.clear();
+  own.foreign.clear();
+  OwnSink sink{c.pp, own};
+  PetscCall(detect_pairs(s, c, o, range, st, sink));
+  ContactList &pp = c.pp, &f = own.foreign;
+  pp.n_owned = pp.size();
+  pp.row.insert(pp.row.end(), f.row.begin(), f.row.end());
+  pp.key.insert(pp.key.end(), f.key.begin(), f.key.end());
+  pp.gap.insert(pp.gap.end(), f.gap.begin(), f.gap.end());
+  // A ghost's wall contacts belong to its owner.
+  detect_walls(s, range, c.pw, own.n_native);
+  c.pw.n_owned = c.pw.size();
+  PetscFunctionReturn(0);
+}
+
 
 void detect_brute_force(const Scene &s, Contacts &c, double range)
 {
   c.clear();
   const PetscInt n = s.p.size();
+  AllSink sink{c.pp};
   for (PetscInt a = 0; a < n; ++a)
-    for (PetscInt b = a + 1; b < n; ++b) try_pair(s, a, b, range, c.pp);
-  detect_walls(s, range, c.pw);
+    for (PetscInt b = a + 1; b < n; ++b) try_pair(s, a, b, range, sink);
+  detect_walls(s, range, c.pw, n);
   c.pp.n_owned = c.pp.size();
   c.pw.n_owned = c.pw.size();
 }
@@ -196,14 +281,63 @@ void sort_particles_by_cell(Scene &s, double cell)
   Grid g = make_grid(s, cell);
   std::vector<PetscInt> cellof(n), perm(n);
   for (PetscInt k = 0; k < n; ++k) cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
-  for (PetscInt k = 0; k < n; ++k) perm[k] = k;
-  std::stable_sort(perm.begin(), perm.end(), [&](PetscInt a, PetscInt b) { return cellof[a] < cellof[b]; });
-  Particles tmp = p;
-  for (PetscInt k = 0; k < n; ++k) p.copy(k, tmp, perm[k]);
+  const PetscInt ncell = g.ncx * g.ncy;
+  if (ncell <= 4 * n + 1024) {
+    // Counting sort by cell: O(N + cells), the same (stable) permutation as a stable sort.
+    std::vector<PetscInt> start(ncell + 1, 0);
+    for (PetscInt k = 0; k < n; ++k) start[cellof[k] + 1]++;
+    for (PetscInt c = 0; c < ncell; ++c) start[c + 1] += start[c];
+    for (PetscInt k = 0; k < n; ++k) perm[start[cellof[k]]++] = k;
+  } else {
+    for (PetscInt k = 0; k < n; ++k) perm[k] = k;
+    std::stable_sort(perm.begin(), perm.end(), [&](PetscInt a, PetscInt b) { return cellof[a] < cellof[b]; });
+  }
+  bool identity = true;
+  for (PetscInt k = 0; k < n && identity; ++k) identity = perm[k] == k;
+  if (identity) return;
+  static_assert(sizeof(Particles) == 8 + 14 * sizeof(std::vector<double>), "a new particle field must be permuted here too");
+  // One gather per field (the particles beyond n_native, if any, stay where they are).
+  std::vector<double> tmp(n);
+  for (std::vector<double> *f : {&p.x, &p.y, &p.theta, &p.vx, &p.vy, &p.w, &p.r, &p.m, &p.I, &p.inv_m, &p.inv_I, &p.fx, &p.fy}) {
+    std::vector<double> &v = *f;
+    for (PetscInt k = 0; k < n; ++k) tmp[k] = v[perm[k]];
+    std::copy(tmp.begin(), tmp.end(), v.begin());
+  }
+  std::vector<PetscInt> gtmp(n);
+  for (PetscInt k = 0; k < n; ++k) gtmp[k] = p.gid[perm[k]];
+  std::copy(gtmp.begin(), gtmp.end(), p.gid.begin());
+}
+
+bool ImpulseMemory::store_from_recall(const Contacts &c, bool owned_only)
+{
+  const size_t nrows = c.pp.row.size() + c.pw.row.size();
+  if (!sorted_ || scratch_.size() != nrows) return false;
+  key.resize(nrows); rn.resize(nrows); rt.resize(nrows); tr.resize(nrows);
+  size_t n = 0;
+  for (const Rec &e : scratch_) {
+    const bool pp = e.src >= 0;
+    const ContactList &L = pp ? c.pp : c.pw;
+    const PetscInt k = pp ? e.src : -e.src - 1;
+    if (k >= L.size() || L.key[k] != e.key) return false;  // the rows changed since the recall
+    if (owned_only && k >= L.n_owned) continue;
+    const ContactRow &r = L.row[k];
+    if (r.rn == 0 && r.rt == 0) continue;
+    key[n] = e.key;
+    rn[n] = r.rn;
+    rt[n] = r.rt;
+    tr[n] = pp && !L.tr.empty() ? L.tr[k] : 0.0;
+    ++n;
+  }
+  key.resize(n); rn.resize(n); rt.resize(n); tr.resize(n);
+  return true;
 }
 
 void ImpulseMemory::store(const Contacts &c, bool owned_only)
 {
+  // The rows are usually those of the last recall, which left them sorted by key: no sort.
+  const bool done = store_from_recall(c, owned_only);
+  sorted_ = false;
+  if (done) return;
   // Rows with an impulse, sorted by key (radix: the sort was the largest cost of the step
   // outside the solve at 10^6 contacts, see docs/performance.md).
   std::vector<Rec> &tmp = scratch_;
@@ -240,6 +374,7 @@ void ImpulseMemory::recall(Contacts &c) const
     for (PetscInt k = 0; k < L->size(); ++k) tmp.push_back(Rec{L->key[k], pp ? k : -(k + 1)});
   }
   radix_sort_by_key(tmp, scratch2_);
+  sorted_ = true;  // scratch_ = the rows sorted by key, for the store of this step
   const size_t nm = key.size();
   size_t m = 0;
   for (const Rec &e : tmp) {

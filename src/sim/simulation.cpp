@@ -22,6 +22,8 @@ PetscErrorCode RegisterEvents(StageEvents **ev)
     PetscCall(PetscLogEventRegister("CDMeasure", cid, &e.measure));
     PetscCall(PetscLogEventRegister("CDOutput", cid, &e.output));
     PetscCall(PetscLogEventRegister("CDStoreImpulses", cid, &e.store));
+    PetscCall(PetscLogEventRegister("CDDiagnostics", cid, &e.diagnostics));
+    PetscCall(PetscLogEventRegister("CDLoadBalance", cid, &e.stepped));
     done = true;
   }
   *ev = &e;
@@ -149,7 +151,9 @@ PetscErrorCode Simulation::step()
     PetscCall(PetscLogEventEnd(ev_->integrate, 0, 0, 0, 0));
   }
   last.t_integrate = MPI_Wtime() - t0;
+  PetscCall(PetscLogEventBegin(ev_->diagnostics, 0, 0, 0, 0));
   PetscCall(diagnostics());
+  PetscCall(PetscLogEventEnd(ev_->diagnostics, 0, 0, 0, 0));
   last.step = scene.step;
   last.time = scene.time;
   time_detect += last.t_detect;
@@ -161,7 +165,11 @@ PetscErrorCode Simulation::step()
   sweeps_total += last.solve.sweeps;
   steps_done += 1;
   if (last.solve.status == SolveStatus::Diverged) n_diverged += 1;
-  if (decomposer) PetscCall(decomposer->stepped(*this));
+  if (decomposer) {
+    PetscCall(PetscLogEventBegin(ev_->stepped, 0, 0, 0, 0));
+    PetscCall(decomposer->stepped(*this));
+    PetscCall(PetscLogEventEnd(ev_->stepped, 0, 0, 0, 0));
+  }
   PetscFunctionReturn(0);
 }
 
