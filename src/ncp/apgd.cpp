@@ -251,14 +251,13 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
     st->time_sweeps += t1 - t0;
     if (check) PetscCallMPI(MPI_Allreduce(l, g, 3, MPI_DOUBLE, MPI_SUM, P.comm));
     const bool refresh_s = !s_frozen.empty() && k % s_every == 0;
-    if (refresh_s) {
+    if (refresh_s)
       for (PetscInt m = 0; m < n; ++m) s_frozen[m] = R.mu(m) * std::abs(ux[2 * m + 1]);
-      dot = 1;  // restart the momentum: the map changed
-    }
-    if (k > 0 || refresh_s) {
-      // Nesterov's coefficients; adaptive (gradient) restart when g_{k-1}.(x_k - x_{k-1}) > 0.
+    if (k > 0) {
+      // Nesterov's coefficients; adaptive (gradient) restart when g_{k-1}.(x_k - x_{k-1}) > 0,
+      // and a restart whenever s was refreshed (the map changed).
       const double theta_new = 0.5 * (-theta * theta + theta * std::sqrt(theta * theta + 4));
-      if (dot > 0) {
+      if (dot > 0 || refresh_s) {
         beta = 0;
         theta = 1;
       } else {

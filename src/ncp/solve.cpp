@@ -218,13 +218,14 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
     pw_local<Friction>(k, body[k.i], P.wall[k.j], Friction ? pw.mu[c] : 0.0, om,
                        S.pending[2 * (npp + c)], S.pending[2 * (npp + c) + 1]);
   };
-  const MixedPhase phase = var == Variant::Mixed ? o.mixed_phase : MixedPhase::Start;
-  if (phase == MixedPhase::Start) {
+  auto solve_all_parallel = [&]() {
     for (PetscInt c = 0; c < npp; ++c)
       if (S.parallel[c]) solve_parallel_pp(c);
     for (PetscInt c = 0; c < npw; ++c)
       if (S.parallel[npp + c]) solve_parallel_pw(c);
-  }
+  };
+  const MixedPhase phase = var == Variant::Mixed ? o.mixed_phase : MixedPhase::Start;
+  if (phase == MixedPhase::Start) solve_all_parallel();
   if (var == Variant::Mixed) {
     S.rng.shuffle(S.order_pp);
     const bool in = phase == MixedPhase::Inline;
@@ -237,12 +238,7 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
       else if (in) solve_parallel_pw(c);
     }
   }
-  if (phase == MixedPhase::End) {
-    for (PetscInt c = 0; c < npp; ++c)
-      if (S.parallel[c]) solve_parallel_pp(c);
-    for (PetscInt c = 0; c < npw; ++c)
-      if (S.parallel[npp + c]) solve_parallel_pw(c);
-  }
+  if (phase == MixedPhase::End) solve_all_parallel();
   for (PetscInt c = 0; c < npp; ++c) {
     if (!S.parallel[c]) continue;
     ContactRow &k = pp.row[c];
