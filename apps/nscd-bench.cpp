@@ -14,12 +14,14 @@ static const char help[] =
 // runs -cd_bench_steps time steps of exactly -cd_bench_sweeps sweeps each (no
 // convergence checks inside the timed loop). Prints one CSV line per size and order:
 //   disks, contacts, ranks, order, sweeps, seconds, ns_per_contact_update, error_after,
-//   t_force, t_step, boundary_fraction
+//   t_force, t_step, boundary_fraction, seconds_min
 // seconds: sweep loop of a step (max over ranks); ns per update = that / (sweeps x
 // contacts) x ranks is the per-core cost; t_force: the whole solve of a step (sweeps,
 // ghost updates, reductions; max over ranks); t_step: the whole step, wall clock (detect,
 // decompose, assemble, solve, integrate, warm-start store, load-balance test). Each is the
-// mean over steps 2..n (step 1 starts cold) of the per-step maximum over ranks. Speedup S = T_1 / T_Np and efficiency S / Np follow from
+// mean over steps 2..n (step 1 starts cold) of the per-step maximum over ranks;
+// seconds_min: the same mean of the per-step minimum of the sweep loop over ranks (the
+// sweep imbalance between ranks is seconds / seconds_min). Speedup S = T_1 / T_Np and efficiency S / Np follow from
 // two runs (runs/bench/efficiency.py).
 #include "nscd/app.hpp"
 #include "nscd/distribute.hpp"
@@ -115,7 +117,7 @@ static PetscErrorCode Run()
   }
   FILE *fp = nullptr;
   if (csv[0]) PetscCall(PetscFOpen(PETSC_COMM_WORLD, csv, "w", &fp));
-  const char *head = "disks,contacts,ranks,order,sweeps,seconds,ns_per_contact_update,error_after,t_force,t_step,boundary_fraction\n";
+  const char *head = "disks,contacts,ranks,order,sweeps,seconds,ns_per_contact_update,error_after,t_force,t_step,boundary_fraction,seconds_min\n";
   PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s", head));
   if (fp) PetscCall(PetscFPrintf(PETSC_COMM_WORLD, fp, "%s", head));
   for (PetscInt k = 0; k < nsizes; ++k) {
@@ -137,17 +139,19 @@ static PetscErrorCode Run()
       std::unique_ptr<Distributed> dist;
       if (size > 1) PetscCall(DistributedSetup(sim, dopt, &dist));
       // Figures: the mean over steps 2..n (the first step allocates and starts cold).
-      double acc[3] = {0, 0, 0};
+      double acc[3] = {0, 0, 0}, acc_min = 0;
       PetscInt counted = 0;
       for (PetscInt st = 0; st < nsteps; ++st) {
         PetscCallMPI(MPI_Barrier(PETSC_COMM_WORLD));
         const double t0 = MPI_Wtime();
         PetscCall(sim.step());
         const double loc[3] = {sim.last.solve.time_sweeps, sim.last.t_solve, MPI_Wtime() - t0};
-        double mx[3];
+        double mx[3], mn;
         PetscCallMPI(MPI_Allreduce(loc, mx, 3, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD));
+        PetscCallMPI(MPI_Allreduce(loc, &mn, 1, MPI_DOUBLE, MPI_MIN, PETSC_COMM_WORLD));
         if (st == 0 && nsteps > 1) continue;
         for (int q = 0; q < 3; ++q) acc[q] += mx[q];
+        acc_min += mn;
         ++counted;
       }
       const SolveStats &st = sim.last.solve;
@@ -156,8 +160,8 @@ static PetscErrorCode Run()
       const double ns = 1e9 * mx[0] * size / st.contact_updates;
       const double p = dist ? dist->stats().boundary_fraction : 0.0;
       char line[320];
-      PetscCall(PetscSNPrintf(line, sizeof(line), "%" PetscInt_FMT ",%" PetscInt_FMT ",%d,%s,%" PetscInt_FMT ",%.4f,%.2f,%.3e,%.4f,%.4f,%.4f\n", sim.scene.n_global,
-                              sim.last.contacts, size, ord.c_str(), st.sweeps, mx[0], ns, st.error, mx[1], mx[2], p));
+      PetscCall(PetscSNPrintf(line, sizeof(line), "%" PetscInt_FMT ",%" PetscInt_FMT ",%d,%s,%" PetscInt_FMT ",%.4f,%.2f,%.3e,%.4f,%.4f,%.4f,%.4f\n", sim.scene.n_global,
+                              sim.last.contacts, size, ord.c_str(), st.sweeps, mx[0], ns, st.error, mx[1], mx[2], p, acc_min / counted));
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s", line));
       if (fp) PetscCall(PetscFPrintf(PETSC_COMM_WORLD, fp, "%s", line));
     }

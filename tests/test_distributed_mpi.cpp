@@ -349,13 +349,13 @@ PetscErrorCode EmulateSweeps(const Scene &g, double range, const std::vector<Row
   });
   const double mu = g.mat.mu_p;
   for (PetscInt s = 0; s < K; ++s) {
-    const std::vector<BodyRow> b0 = E.body;
+    const HugeVector<BodyRow> b0 = E.body;
     const std::vector<WallRow> w0 = E.wall;
     std::vector<double> dR(2 * (npp + gc.pw.size()), 0.0);
     std::vector<double> dW(E.wall.size(), 0.0);
     size_t a = 0;
     for (int r = 0; r < nranks; ++r) {
-      std::vector<BodyRow> b = b0;
+      HugeVector<BodyRow> b = b0;
       std::vector<WallRow> w = w0;
       for (; a < ord.size() && rows[ord[a]].rank == r; ++a) {
         const PetscInt c = serial[ord[a]];

@@ -77,6 +77,30 @@ TEST(LocalSolve, DiagonalKernelMatchesGeneral)
   }
 }
 
+TEST(LocalSolve, BranchlessKernelEqualsTheStatefulOne)
+{
+  // The sweep's branch-free kernel must give exactly (==) the values of the stateful one,
+  // on every branch: open (sn <= 0, also exactly 0), stick, both slides, mu = 0, and the
+  // boundary |st| = mu sn.
+  std::mt19937_64 g(7);
+  std::uniform_real_distribution<double> U(-3, 3), P(0.1, 4), M(0, 2);
+  int seen[4] = {0, 0, 0, 0};
+  for (int k = 0; k < 20000; ++k) {
+    const double iWnn = P(g), iWtt = P(g), mu = k % 7 == 0 ? 0.0 : M(g);
+    double un = U(g), ut = U(g);
+    const double rn0 = std::abs(U(g)), rt0 = U(g);
+    if (k % 11 == 0) un = rn0 / iWnn;                    // sn exactly 0
+    if (k % 13 == 0) ut = (rt0 - mu * (rn0 - iWnn * un)) / iWtt;  // st near the cone edge
+    double rn1 = rn0, rt1 = rt0, rn2 = rn0, rt2 = rt0;
+    const ContactState s = solve_local_2d_diag(iWnn, iWtt, un, ut, mu, rn1, rt1);
+    solve_local_2d_diag_clip(iWnn, iWtt, un, ut, mu, rn2, rt2);
+    seen[(int)s]++;
+    ASSERT_EQ(rn1, rn2) << "row " << k;
+    ASSERT_EQ(rt1, rt2) << "row " << k;
+  }
+  for (int c = 0; c < 4; ++c) EXPECT_GT(seen[c], 500) << to_string((ContactState)c);
+}
+
 TEST(LocalSolve, ConeProjection)
 {
   double n = 1, t = 0.3;

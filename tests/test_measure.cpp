@@ -39,7 +39,7 @@ ContactRow row(int i, int j, double nx, double ny, double rn, double rt)
 
 void add_rows(ContactList &l, std::vector<ContactRow> rows)
 {
-  l.row = std::move(rows);
+  l.row.assign(rows.begin(), rows.end());
   l.n_owned = l.size();
 }
 

@@ -188,20 +188,26 @@ TEST(Stability, UnderRelaxedParallelConverges)
 
 TEST(Stability, HighFrictionKeepsCoulombCone)
 {
+  // mu = 10: the natural-map error weighs the tangential velocity by mu (u_hat = u + mu |u_t|
+  // e_n), so from scratch this packing needs ~22 000 sweeps to reach 1e-4 (the first step;
+  // the warm-started ones a few hundred to a thousand). Every step must converge.
   Simulation sim;
   sim.scene = small_packing();
   set_friction(sim.scene, 10.0);
   sim.solver.convergence = Convergence::Natural;
   sim.solver.tol = 1e-4;
-  sim.solver.max_sweeps = 20000;
+  sim.solver.max_sweeps = 100000;
   sim.solver.check_interval = 10;
   ASSERT_EQ(sim.setup(), 0);
   sim.clear_impulses();
-  ASSERT_EQ(sim.run(3), 0);
-  EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged) << "error " << sim.last.solve.error;
-  EXPECT_LE(sim.last.max_coulomb, 1e-12);
-  EXPECT_TRUE(all_finite(sim));
-  EXPECT_LT(sim.last.max_penetration, 1e-3);
+  for (int step = 0; step < 3; ++step) {
+    ASSERT_EQ(sim.run(1), 0);
+    EXPECT_EQ(sim.last.solve.status, SolveStatus::Converged)
+      << "step " << step << ": " << sim.last.solve.sweeps << " sweeps, error " << sim.last.solve.error;
+    EXPECT_LE(sim.last.max_coulomb, 1e-12);
+    EXPECT_TRUE(all_finite(sim));
+    EXPECT_LT(sim.last.max_penetration, 1e-3);
+  }
   EXPECT_EQ(sim.n_diverged, 0);
 }
 

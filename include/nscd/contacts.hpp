@@ -9,6 +9,8 @@
 // Hot data (ContactRow, 64 bytes, one cache line) is what a contact update reads and
 // writes; cold data (keys, gaps) is used by detection, warm start and measurement.
 #pragma once
+#include "nscd/hugepage.hpp"
+
 #include <petscsys.h>
 
 #include <cstdint>
@@ -41,7 +43,7 @@ static_assert(sizeof(ContactRow) == 64, "ContactRow must fill one cache line");
 
 struct ContactList {
   PetscInt n_owned = 0;
-  std::vector<ContactRow> row;
+  HugeVector<ContactRow> row;  // huge pages: hugepage.hpp
   std::vector<std::uint64_t> key;
   std::vector<double> gap;
   std::vector<double> tr, iWrr;  // rolling torque impulse and its inverse W (rolling on)

@@ -90,6 +90,22 @@ inline ContactState solve_local_2d_diag(double iWnn, double iWtt, double un, dou
   return st > 0 ? ContactState::SlideMinus : ContactState::SlidePlus;
 }
 
+// The same update without the state, written without data-dependent branches (the
+// sweep's kernel: in a dense packing the open / stick / slide pattern of consecutive rows
+// is close to random, and a mispredicted branch costs as much as the arithmetic of the
+// whole update). Equal values to solve_local_2d_diag for every input (test_engine checks
+// it), except that an open contact may get a signed zero and a NaN impulse stays NaN.
+inline void solve_local_2d_diag_clip(double iWnn, double iWtt, double un, double ut,
+                                     double mu, double &rn, double &rt)
+{
+  double sn = rn - iWnn * un;
+  sn = sn <= 0 ? 0.0 : sn;
+  const double st = rt - iWtt * ut;
+  const double lim = mu * sn;
+  rn = sn;
+  rt = std::min(std::max(st, -lim), lim);
+}
+
 // Projection on K_mu = {(n, t): |t| <= mu n} (2D: t scalar).
 inline void project_cone_2d(double mu, double &n, double &t)
 {

@@ -105,7 +105,7 @@ public:
 class NcpProblem {
 public:
   MPI_Comm comm = PETSC_COMM_WORLD;
-  std::vector<BodyRow> body;       // [0, n_native) owned, then ghosts
+  HugeVector<BodyRow> body;        // [0, n_native) owned, then ghosts (huge pages)
   PetscInt n_native = 0;
   std::vector<WallRow> wall;
   Contacts *c = nullptr;

@@ -201,7 +201,7 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
   st->time_exchange += MPI_Wtime() - t_start;
 
   // The state to restore the best iterate from (bodies may hold NaN after a divergence).
-  const std::vector<BodyRow> body0 = P.body;
+  const HugeVector<BodyRow> body0 = P.body;
   const std::vector<WallRow> wall0 = P.wall;
   std::vector<double> rows0[2];
   for (int l = 0; l < 2; ++l) {

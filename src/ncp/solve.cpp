@@ -85,7 +85,7 @@ inline void pp_local(const ContactRow &k, const BodyRow &a, const BodyRow &b, do
   if (Friction) {
     double un, ut;
     pp_velocity(k, a, b, un, ut);
-    solve_local_2d_diag(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
+    solve_local_2d_diag_clip(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
   } else {
     double un;
     pp_velocity_n(k, a, b, un);
@@ -141,7 +141,7 @@ inline void pw_local(const ContactRow &k, const BodyRow &a, const WallRow &wl, d
   double un, ut;
   pw_velocity(k, a, wl, un, ut);
   rn = k.rn; rt = k.rt;
-  if (Friction) solve_local_2d_diag(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
+  if (Friction) solve_local_2d_diag_clip(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
   else rn = std::max(0.0, rn - k.iWnn * un);
   if (omega != 1.0) relax(omega, mu, k.rn, k.rt, rn, rt);
 }
