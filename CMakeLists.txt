@@ -25,12 +25,14 @@ add_library(nscd ${NSCD_SOURCES})
 target_include_directories(nscd PUBLIC ${PROJECT_SOURCE_DIR}/include ${METIS_INCLUDE_DIR})
 target_link_libraries(nscd PUBLIC PkgConfig::PETSC PkgConfig::HDF5MPI MPI::MPI_CXX Eigen3::Eigen ${METIS_LIBRARY})
 target_compile_options(nscd PRIVATE -Wall -Wextra -Wno-unused-parameter)
-execute_process(COMMAND git rev-parse --short HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                OUTPUT_VARIABLE NSCD_GIT_REV OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT NSCD_GIT_REV)
-  set(NSCD_GIT_REV unknown)
-endif()
-target_compile_definitions(nscd PUBLIC NSCD_GIT_REV="${NSCD_GIT_REV}")
+# The revision at build time, not at configure time (version.hpp).
+set(NSCD_GIT_REV_CPP ${PROJECT_BINARY_DIR}/generated/git_rev.cpp)
+add_custom_target(nscd_git_rev
+  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DOUT=${NSCD_GIT_REV_CPP} -P ${PROJECT_SOURCE_DIR}/cmake/git_rev.cmake
+  BYPRODUCTS ${NSCD_GIT_REV_CPP}
+  COMMENT "git revision")
+target_sources(nscd PRIVATE ${NSCD_GIT_REV_CPP})
+add_dependencies(nscd nscd_git_rev)
 
 # Apps: apps/<name>.cpp -> executable <name>.
 file(GLOB NSCD_APPS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/*.cpp)

@@ -23,6 +23,7 @@ static const char help[] =
 // seconds_min: the same mean of the per-step minimum of the sweep loop over ranks (the
 // sweep imbalance between ranks is seconds / seconds_min). Speedup S = T_1 / T_Np and efficiency S / Np follow from
 // two runs (runs/bench/efficiency.py).
+#include "nscd/version.hpp"
 #include "nscd/app.hpp"
 #include "nscd/distribute.hpp"
 #include "nscd/detect.hpp"
@@ -63,7 +64,7 @@ static PetscErrorCode Run()
   SolverOptions so;
   PetscCall(SolverOptionsFromCommandLine(&so));
 
-  PetscCall(PetscPrintf(PETSC_COMM_WORLD, "# nscd-bench git %s: base packing of %" PetscInt_FMT " disks (mu %g), %" PetscInt_FMT " sweeps per size\n", NSCD_GIT_REV, sp.n, sp.mu, sweeps));
+  PetscCall(PetscPrintf(PETSC_COMM_WORLD, "# nscd-bench git %s: base packing of %" PetscInt_FMT " disks (mu %g), %" PetscInt_FMT " sweeps per size\n", git_revision(), sp.n, sp.mu, sweeps));
   double tb = MPI_Wtime();
   Scene base;
   // -cd_bench_base PATH: the compressed base packing is read from PATH.h5 when that file

@@ -15,6 +15,7 @@ static const char help[] =
 //   2. Build (or restart) the scene.
 //   3. Step; measure every -cd_measure_every steps; write snapshots.
 //   4. Write the summary; exit non-zero on a diverged solve when asked to.
+#include "nscd/version.hpp"
 #include "nscd/io.hpp"
 #include "nscd/measure.hpp"
 #include "nscd/app.hpp"
@@ -136,7 +137,7 @@ PetscErrorCode Run()
   DecomposeOptions dopt;
   PetscCall(DecomposeOptionsFromCommandLine(&dopt));
   if (!ro.quiet) {
-    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", NSCD_GIT_REV, size));
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", git_revision(), size));
     PetscCall(SceneParamsView(sp));
     PetscCall(SolverOptionsView(sim.solver));
     if (size > 1) PetscCall(DecomposeOptionsView(dopt));
@@ -302,7 +303,7 @@ PetscErrorCode Run()
     .add("max_coulomb_violation", sim.last.max_coulomb).add("time_detect", sim.time_detect).add("time_assemble", sim.time_assemble)
     .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", t_output)
     .add("time_measure", t_measure).add("time_total", time_total).add("time_sweeps", sim.time_sweeps)
-    .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", NSCD_GIT_REV)
+    .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", git_revision())
     .add("prep_steps_done", (long long)prep_steps_done).add("prep_capped", prep_capped);
   if (dist) {
     const DecomposeStats &ds = dist->stats();

@@ -4,6 +4,7 @@
 // from there: simple, robust, independent of the rank count (sorted by id / key), and
 // fast enough up to ~1e6 disks. Rank 0's HDF5 errors are broadcast so that every rank
 // returns the same error code from a collective call.
+#include "nscd/version.hpp"
 #include "nscd/io.hpp"
 
 #include <hdf5.h>
@@ -16,11 +17,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#ifndef NSCD_GIT_REV
-#define NSCD_GIT_REV "unknown"
-#endif
-
 
 namespace nscd {
 namespace {
@@ -441,7 +437,7 @@ PetscErrorCode SnapshotWriter::open(const std::string &path_base, MPI_Comm comm,
         Hid file(H5Fcreate(h5_path_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
                  "create " + h5_path_);
         write_attr(file, "format", std::string(kFormat));
-        write_attr(file, "git_rev", std::string(NSCD_GIT_REV));
+        write_attr(file, "git_rev", std::string(git_revision()));
         Hid g = make_group(file, "snapshots");
         g.reset();
         check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + h5_path_);
