@@ -116,6 +116,10 @@ static PetscErrorCode Run()
       a = b + 1;
     }
   }
+  // -log_view: steps 2..n of every size and order in a stage of their own (the figures'
+  // steps; step 1 allocates and starts cold).
+  PetscLogStage timed_stage;
+  PetscCall(PetscLogStageRegister("Timed steps", &timed_stage));
   FILE *fp = nullptr;
   if (csv[0]) PetscCall(PetscFOpen(PETSC_COMM_WORLD, csv, "w", &fp));
   const char *head = "disks,contacts,ranks,order,sweeps,seconds,ns_per_contact_update,error_after,t_force,t_step,boundary_fraction,seconds_min\n";
@@ -143,6 +147,7 @@ static PetscErrorCode Run()
       double acc[3] = {0, 0, 0}, acc_min = 0;
       PetscInt counted = 0;
       for (PetscInt st = 0; st < nsteps; ++st) {
+        if (st == 1) PetscCall(PetscLogStagePush(timed_stage));
         PetscCallMPI(MPI_Barrier(PETSC_COMM_WORLD));
         const double t0 = MPI_Wtime();
         PetscCall(sim.step());
@@ -155,6 +160,7 @@ static PetscErrorCode Run()
         acc_min += mn;
         ++counted;
       }
+      if (nsteps > 1) PetscCall(PetscLogStagePop());
       const SolveStats &st = sim.last.solve;
       double mx[3];
       for (int q = 0; q < 3; ++q) mx[q] = acc[q] / counted;
