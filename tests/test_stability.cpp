@@ -230,3 +230,51 @@ TEST(Stability, TinyTimeStepStaysFinite)
   EXPECT_LT(sim.last.max_penetration, 1e-2);
   EXPECT_EQ(sim.n_diverged, 0);
 }
+
+namespace {
+// 40 sweeps from scratch with the given kernel; the impulses of every row in row order.
+std::vector<double> kernel_impulses(const Scene &scene, SweepKernel kernel, PetscInt *sweeps_clip)
+{
+  Simulation sim;
+  sim.scene = scene;
+  sim.solver.kernel = kernel;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = 1e-300;
+  sim.solver.max_sweeps = 40;
+  sim.solver.check_interval = 41;
+  EXPECT_EQ(sim.setup(), 0);
+  sim.clear_impulses();
+  EXPECT_EQ(sim.solve_only(), 0);
+  *sweeps_clip = sim.last.solve.sweeps_clip;
+  std::vector<double> r;
+  for (const ContactList *L : {&sim.contacts.pp, &sim.contacts.pw})
+    for (PetscInt k = 0; k < L->n_owned; ++k) { r.push_back(L->row[k].rn); r.push_back(L->row[k].rt); }
+  return r;
+}
+} // namespace
+
+// The two frictional kernels (-cd_nlgs_kernel branch / clip) solve every single-contact
+// problem to the same value; in a sweep they may round differently only where the
+// compiler fuses multiply-adds differently, so 40 sweeps agree to rounding. auto picks
+// branch for small problems and clip from 4096 rows on.
+TEST(Stability, SweepKernelsGiveTheSameIterates)
+{
+  for (const PetscInt copies : {1, 20}) {
+    Scene scene;
+    ASSERT_EQ(SceneTileX(small_packing(), copies, &scene), 0);
+    PetscInt clip_b = -1, clip_c = -1, clip_a = -1;
+    const std::vector<double> b = kernel_impulses(scene, SweepKernel::Branch, &clip_b);
+    const std::vector<double> c = kernel_impulses(scene, SweepKernel::Clip, &clip_c);
+    kernel_impulses(scene, SweepKernel::Auto, &clip_a);
+    ASSERT_EQ(b.size(), c.size());
+    ASSERT_GT(b.size(), 0u);
+    double dmax = 0, rmax = 0;
+    for (size_t k = 0; k < b.size(); ++k) { dmax = std::max(dmax, std::abs(b[k] - c[k])); rmax = std::max(rmax, std::abs(b[k])); }
+    EXPECT_LE(dmax, 1e-10 * rmax) << copies << " copies";
+    EXPECT_EQ(clip_b, 0);
+    EXPECT_EQ(clip_c, 40);
+    const bool big = b.size() / 2 >= 4096;
+    EXPECT_EQ(big, copies == 20) << b.size() / 2 << " rows";
+    EXPECT_EQ(clip_a, big ? 40 : 0) << b.size() / 2 << " rows";
+  }
+}

@@ -10,23 +10,23 @@
 namespace nscd {
 
 // Reads k.{nx,ny,bias}, a.{vx,vy,w,r}, b.{vx,vy,w,r}: returns (u_n + g/dt, u_t).
-inline void pp_velocity(const ContactRow &k, const BodyRow &a, const BodyRow &b, double &un,
+NSCD_HOT_INLINE void pp_velocity(const ContactRow &k, const BodyRow &a, const BodyRow &b, double &un,
                         double &ut)
 {
   const double dvx = b.vx - a.vx, dvy = b.vy - a.vy;
   un = dvx * k.nx + dvy * k.ny + k.bias;
   ut = -dvx * k.ny + dvy * k.nx - a.w * a.r - b.w * b.r;
 }
-inline void pp_velocity_n(const ContactRow &k, const BodyRow &a, const BodyRow &b, double &un)
+NSCD_HOT_INLINE void pp_velocity_n(const ContactRow &k, const BodyRow &a, const BodyRow &b, double &un)
 {
   un = (b.vx - a.vx) * k.nx + (b.vy - a.vy) * k.ny + k.bias;
 }
-inline void wall_velocity(const WallRow &wl, double &vx, double &vy)
+NSCD_HOT_INLINE void wall_velocity(const WallRow &wl, double &vx, double &vy)
 {
   if (wl.axis == 1) { vx = wl.vt; vy = wl.vn; }
   else { vx = wl.vn; vy = wl.vt; }
 }
-inline void pw_velocity(const ContactRow &k, const BodyRow &a, const WallRow &wl, double &un,
+NSCD_HOT_INLINE void pw_velocity(const ContactRow &k, const BodyRow &a, const WallRow &wl, double &un,
                         double &ut)
 {
   double wx, wy;
@@ -36,14 +36,14 @@ inline void pw_velocity(const ContactRow &k, const BodyRow &a, const WallRow &wl
   ut = -dvx * k.ny + dvy * k.nx - a.w * a.r;
 }
 // Writes a.{vx,vy,w}, b.{vx,vy,w}: the velocity change of impulse change (dn, dt).
-inline void pp_apply(const ContactRow &k, BodyRow &a, BodyRow &b, double dn, double dt)
+NSCD_HOT_INLINE void pp_apply(const ContactRow &k, BodyRow &a, BodyRow &b, double dn, double dt)
 {
   const double px = dn * k.nx - dt * k.ny, py = dn * k.ny + dt * k.nx;
   b.vx += b.inv_m * px; b.vy += b.inv_m * py; b.w -= b.inv_Ir * dt;
   a.vx -= a.inv_m * px; a.vy -= a.inv_m * py; a.w -= a.inv_Ir * dt;
 }
 // Writes a.{vx,vy,w} and returns the wall's velocity change along its axis.
-inline double pw_apply(const ContactRow &k, BodyRow &a, const WallRow &wl, double dn, double dt)
+NSCD_HOT_INLINE double pw_apply(const ContactRow &k, BodyRow &a, const WallRow &wl, double dn, double dt)
 {
   const double px = dn * k.nx - dt * k.ny, py = dn * k.ny + dt * k.nx;
   a.vx -= a.inv_m * px; a.vy -= a.inv_m * py; a.w -= a.inv_Ir * dt;

@@ -14,6 +14,14 @@
 #include <algorithm>
 #include <cmath>
 
+// The sweep's kernels must be inlined into it (a call per contact update costs ~15%; GCC's
+// unit-growth limits stop inlining once the sweep has many instantiations).
+#if defined(__GNUC__)
+#define NSCD_HOT_INLINE inline __attribute__((always_inline))
+#else
+#define NSCD_HOT_INLINE inline
+#endif
+
 namespace nscd {
 
 enum class ContactState : int { Open = 0, Stick = 1, SlidePlus = 2, SlideMinus = 3 };
@@ -70,15 +78,15 @@ inline ContactState solve_local_2d(double Wnn, double Wnt, double Wtt, double qn
 // Diagonal W (disks on disks and on axis-aligned walls: Wnt = 0), written in terms of
 // the current impulse R and the current contact velocity u (which includes R):
 // the stick candidate is R - W^-1 (u + bias e_n); then clip. This is the hot kernel.
-inline ContactState solve_local_2d_diag(double iWnn, double iWtt, double un, double ut,
+NSCD_HOT_INLINE ContactState solve_local_2d_diag(double iWnn, double iWtt, double un, double ut,
                                         double mu, double &rn, double &rt)
 {
-  const double sn = rn - iWnn * un;
+  const double sn = std::fma(-iWnn, un, rn);
   if (sn <= 0) {
     rn = 0; rt = 0;
     return ContactState::Open;
   }
-  const double st = rt - iWtt * ut;
+  const double st = std::fma(-iWtt, ut, rt);
   const double lim = mu * sn;
   rn = sn;
   if (std::abs(st) <= lim) {
@@ -95,19 +103,19 @@ inline ContactState solve_local_2d_diag(double iWnn, double iWtt, double un, dou
 // is close to random, and a mispredicted branch costs as much as the arithmetic of the
 // whole update). Equal values to solve_local_2d_diag for every input (test_engine checks
 // it), except that an open contact may get a signed zero and a NaN impulse stays NaN.
-inline void solve_local_2d_diag_clip(double iWnn, double iWtt, double un, double ut,
+NSCD_HOT_INLINE void solve_local_2d_diag_clip(double iWnn, double iWtt, double un, double ut,
                                      double mu, double &rn, double &rt)
 {
-  double sn = rn - iWnn * un;
+  double sn = std::fma(-iWnn, un, rn);
   sn = sn <= 0 ? 0.0 : sn;
-  const double st = rt - iWtt * ut;
+  const double st = std::fma(-iWtt, ut, rt);
   const double lim = mu * sn;
   rn = sn;
   rt = std::min(std::max(st, -lim), lim);
 }
 
 // Projection on K_mu = {(n, t): |t| <= mu n} (2D: t scalar).
-inline void project_cone_2d(double mu, double &n, double &t)
+NSCD_HOT_INLINE void project_cone_2d(double mu, double &n, double &t)
 {
   const double at = std::abs(t);
   if (n >= 0 && at <= mu * n) return;

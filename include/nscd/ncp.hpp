@@ -51,6 +51,16 @@ enum class SolveStatus : int { Converged = 0, MaxSweeps = 1, Diverged = 2 };
 // end: after the sequential ones, from their new values (only parallel-parallel pairs
 // see old values).
 enum class MixedPhase : int { Start = 0, Inline = 1, End = 2 };
+// The frictional single-contact kernel of the sweeps (-cd_nlgs_kernel). branch: open /
+// stick / slide decided by branches, cheapest when the states of consecutive rows are
+// predictable (the 511-disk shear cell: 8.3 against 10.7 ns per update); clip: the same
+// values from max/min without data-dependent branches, cheapest when they are not (dense
+// packings of 10^4-10^6 disks: 10-20% less per step, and no slowdown as the pattern
+// randomises over the steps); auto: clip from 4096 owned rows (all ranks) on, else
+// branch. The two solve every single-contact problem to the same value, but inlined into
+// a sweep the compiler may fuse multiply-adds differently, so iterates can differ in the
+// last bits (like a change of compiler flags).
+enum class SweepKernel : int { Auto = 0, Branch = 1, Clip = 2 };
 const char *to_string(SolveStatus s);
 
 struct SolverOptions {
@@ -69,6 +79,7 @@ struct SolverOptions {
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   MixedPhase mixed_phase = MixedPhase::Start;
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
+  SweepKernel kernel = SweepKernel::Auto;
   std::uint64_t seed = 1;
   double divergence_factor = 1e6;  // error above factor * its minimum -> diverged
   PetscInt apgd_power_its = 20;    // apgd: power iterations for lambda_max(W)
@@ -86,6 +97,7 @@ struct SolveStats {
   double time_sweeps = 0;     // seconds spent in sweeps (the ns/update figure)
   double time_exchange = 0;   // seconds in ghost updates and reductions
   double contact_updates = 0; // sum over sweeps of owned contacts updated (all ranks)
+  PetscInt sweeps_clip = 0;   // sweeps run with the clip kernel on this rank (SweepKernel)
 };
 
 class NcpProblem;

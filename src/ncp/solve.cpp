@@ -68,7 +68,7 @@ struct Rng {
 };
 
 // Relaxation: R <- R_old + omega (R_new - R_old), kept in the cone.
-inline void relax(double omega, double mu, double rn0, double rt0, double &rn, double &rt)
+NSCD_HOT_INLINE void relax(double omega, double mu, double rn0, double rt0, double &rn, double &rt)
 {
   rn = rn0 + omega * (rn - rn0);
   rt = rt0 + omega * (rt - rt0);
@@ -77,37 +77,47 @@ inline void relax(double omega, double mu, double rn0, double rt0, double &rn, d
 
 // The local solve of one particle-particle row, without applying it. Reads k and the
 // two bodies; returns the new impulse (rn, rt) (and the rolling torque when on).
-template <bool Friction>
-inline void pp_local(const ContactRow &k, const BodyRow &a, const BodyRow &b, double mu,
+// Kernel K: 0 frictionless, 1 frictional with branches (fastest when the open / stick /
+// slide pattern is predictable), 2 frictional without data-dependent branches (fastest
+// when it is not); 1 and 2 give the same values (see SweepKernel in ncp.hpp).
+template <int K>
+NSCD_HOT_INLINE void local_diag(double iWnn, double iWtt, double un, double ut, double mu, double &rn, double &rt)
+{
+  if (K == 2) solve_local_2d_diag_clip(iWnn, iWtt, un, ut, mu, rn, rt);
+  else solve_local_2d_diag(iWnn, iWtt, un, ut, mu, rn, rt);
+}
+
+template <int K>
+NSCD_HOT_INLINE void pp_local(const ContactRow &k, const BodyRow &a, const BodyRow &b, double mu,
                      double omega, double &rn, double &rt)
 {
   rn = k.rn; rt = k.rt;
-  if (Friction) {
+  if (K != 0) {
     double un, ut;
     pp_velocity(k, a, b, un, ut);
-    solve_local_2d_diag_clip(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
+    local_diag<K>(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
   } else {
     double un;
     pp_velocity_n(k, a, b, un);
-    rn = std::max(0.0, rn - k.iWnn * un);
+    rn = std::max(0.0, std::fma(-k.iWnn, un, rn));
   }
   if (omega != 1.0) relax(omega, mu, k.rn, k.rt, rn, rt);
 }
 
 template <bool Friction>
-inline void pp_apply_t(const ContactRow &k, BodyRow &a, BodyRow &b, double dn, double dt)
+NSCD_HOT_INLINE void pp_apply_t(const ContactRow &k, BodyRow &a, BodyRow &b, double dn, double dt)
 {
   if (Friction) pp_apply(k, a, b, dn, dt);
   else {
     const double px = dn * k.nx, py = dn * k.ny;
-    b.vx += b.inv_m * px; b.vy += b.inv_m * py;
-    a.vx -= a.inv_m * px; a.vy -= a.inv_m * py;
+    b.vx = std::fma(b.inv_m, px, b.vx); b.vy = std::fma(b.inv_m, py, b.vy);
+    a.vx = std::fma(-a.inv_m, px, a.vx); a.vy = std::fma(-a.inv_m, py, a.vy);
   }
 }
 
 // Rolling friction of one row (4.2.5): torque impulse |Tr| <= mu_r Rn against the
 // relative angular velocity w_j - w_i; solved after (Rn, Rt) within the same update.
-inline void roll_update(ContactList &L, PetscInt c, BodyRow &a, BodyRow &b, double mu_r)
+NSCD_HOT_INLINE void roll_update(ContactList &L, PetscInt c, BodyRow &a, BodyRow &b, double mu_r)
 {
   const double wr = b.w - a.w;
   const double lim = mu_r * L.row[c].rn;
@@ -120,41 +130,41 @@ inline void roll_update(ContactList &L, PetscInt c, BodyRow &a, BodyRow &b, doub
 }
 
 // Gauss-Seidel update of particle-particle row c (the hot loop of the benchmark).
-template <bool Friction, bool Rolling, bool Track>
-inline void pp_gs(ContactList &L, PetscInt c, BodyRow *body, double mu, double mu_r, double omega,
+template <int K, bool Rolling, bool Track>
+NSCD_HOT_INLINE void pp_gs(ContactList &L, PetscInt c, BodyRow *body, double mu, double mu_r, double omega,
                   SweepAcc &acc)
 {
   ContactRow &k = L.row[c];
   BodyRow &a = body[k.i], &b = body[k.j];
   double rn, rt;
-  pp_local<Friction>(k, a, b, mu, omega, rn, rt);
-  pp_apply_t<Friction>(k, a, b, rn - k.rn, rt - k.rt);
+  pp_local<K>(k, a, b, mu, omega, rn, rt);
+  pp_apply_t<K != 0>(k, a, b, rn - k.rn, rt - k.rt);
   if (Track) acc.add(k.rn, k.rt, rn, rt);
   k.rn = rn; k.rt = rt;
   if (Rolling) roll_update(L, c, a, b, mu_r);
 }
 
-template <bool Friction>
-inline void pw_local(const ContactRow &k, const BodyRow &a, const WallRow &wl, double mu,
+template <int K>
+NSCD_HOT_INLINE void pw_local(const ContactRow &k, const BodyRow &a, const WallRow &wl, double mu,
                      double omega, double &rn, double &rt)
 {
   double un, ut;
   pw_velocity(k, a, wl, un, ut);
   rn = k.rn; rt = k.rt;
-  if (Friction) solve_local_2d_diag_clip(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
-  else rn = std::max(0.0, rn - k.iWnn * un);
+  if (K != 0) local_diag<K>(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
+  else rn = std::max(0.0, std::fma(-k.iWnn, un, rn));
   if (omega != 1.0) relax(omega, mu, k.rn, k.rt, rn, rt);
 }
 
-template <bool Friction, bool Track>
-inline void pw_gs(NcpProblem &P, PetscInt c, double omega, SweepAcc &acc)
+template <int K, bool Track>
+NSCD_HOT_INLINE void pw_gs(NcpProblem &P, PetscInt c, double omega, SweepAcc &acc)
 {
   ContactList &L = P.c->pw;
   ContactRow &k = L.row[c];
   BodyRow &a = P.body[k.i];
   WallRow &wl = P.wall[k.j];
   double rn, rt;
-  pw_local<Friction>(k, a, wl, Friction ? L.mu[c] : 0.0, omega, rn, rt);
+  pw_local<K>(k, a, wl, K != 0 ? L.mu[c] : 0.0, omega, rn, rt);
   const double dv = pw_apply(k, a, wl, rn - k.rn, rt - k.rt);
   wl.vn += dv;
   P.wall_dv[k.j] += dv;
@@ -172,7 +182,7 @@ struct SweepState {
 
 enum class Variant { NLGS, Jacobi, Mixed, Colored };
 
-template <bool Friction, bool Rolling, bool Track>
+template <int K, bool Rolling, bool Track>
 void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &S, SweepAcc &acc)
 {
   ContactList &pp = P.c->pp, &pw = P.c->pw;
@@ -183,25 +193,25 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
   if (var == Variant::NLGS) {
     switch (o.order) {
     case SweepOrder::Fixed:
-      for (PetscInt c = 0; c < npp; ++c) pp_gs<Friction, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
+      for (PetscInt c = 0; c < npp; ++c) pp_gs<K, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
       break;
     case SweepOrder::Random:
       S.rng.shuffle(S.order_pp);
-      for (PetscInt c : S.order_pp) pp_gs<Friction, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
+      for (PetscInt c : S.order_pp) pp_gs<K, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
       break;
     case SweepOrder::Blocked: {
       S.rng.shuffle(S.blocks);
       const PetscInt B = o.block_size;
       for (PetscInt blk : S.blocks) {
         const PetscInt e = std::min(npp, (blk + 1) * B);
-        for (PetscInt c = blk * B; c < e; ++c) pp_gs<Friction, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
+        for (PetscInt c = blk * B; c < e; ++c) pp_gs<K, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
       }
       break;
     }
     }
     if (npw) {
       if (o.order == SweepOrder::Random) S.rng.shuffle(S.order_pw);
-      for (PetscInt c : S.order_pw) pw_gs<Friction, Track>(P, c, om, acc);
+      for (PetscInt c : S.order_pw) pw_gs<K, Track>(P, c, om, acc);
     }
     return;
   }
@@ -211,11 +221,11 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
   S.pending.resize(2 * (size_t)ntot);
   auto solve_parallel_pp = [&](PetscInt c) {
     const ContactRow &k = pp.row[c];
-    pp_local<Friction>(k, body[k.i], body[k.j], mu, om, S.pending[2 * c], S.pending[2 * c + 1]);
+    pp_local<K>(k, body[k.i], body[k.j], mu, om, S.pending[2 * c], S.pending[2 * c + 1]);
   };
   auto solve_parallel_pw = [&](PetscInt c) {
     const ContactRow &k = pw.row[c];
-    pw_local<Friction>(k, body[k.i], P.wall[k.j], Friction ? pw.mu[c] : 0.0, om,
+    pw_local<K>(k, body[k.i], P.wall[k.j], K != 0 ? pw.mu[c] : 0.0, om,
                        S.pending[2 * (npp + c)], S.pending[2 * (npp + c) + 1]);
   };
   auto solve_all_parallel = [&]() {
@@ -230,11 +240,11 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
     S.rng.shuffle(S.order_pp);
     const bool in = phase == MixedPhase::Inline;
     for (PetscInt c : S.order_pp) {
-      if (!S.parallel[c]) pp_gs<Friction, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
+      if (!S.parallel[c]) pp_gs<K, Rolling, Track>(pp, c, body, mu, mu_r, om, acc);
       else if (in) solve_parallel_pp(c);
     }
     for (PetscInt c : S.order_pw) {
-      if (!S.parallel[npp + c]) pw_gs<Friction, Track>(P, c, om, acc);
+      if (!S.parallel[npp + c]) pw_gs<K, Track>(P, c, om, acc);
       else if (in) solve_parallel_pw(c);
     }
   }
@@ -243,7 +253,7 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
     if (!S.parallel[c]) continue;
     ContactRow &k = pp.row[c];
     const double rn = S.pending[2 * c], rt = S.pending[2 * c + 1];
-    pp_apply_t<Friction>(k, body[k.i], body[k.j], rn - k.rn, rt - k.rt);
+    pp_apply_t<K != 0>(k, body[k.i], body[k.j], rn - k.rn, rt - k.rt);
     if (Track) acc.add(k.rn, k.rt, rn, rt);
     k.rn = rn; k.rt = rt;
     if (Rolling) roll_update(pp, c, body[k.i], body[k.j], mu_r);
@@ -262,14 +272,18 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
 
 typedef void (*SweepFn)(NcpProblem &, const SolverOptions &, Variant, SweepState &, SweepAcc &);
 
-SweepFn pick_sweep(bool friction, bool rolling, bool track)
+template <int K>
+SweepFn pick_sweep_k(bool rolling, bool track)
 {
-  if (friction) {
-    if (rolling) return track ? sweep_impl<true, true, true> : sweep_impl<true, true, false>;
-    return track ? sweep_impl<true, false, true> : sweep_impl<true, false, false>;
-  }
-  if (rolling) return track ? sweep_impl<false, true, true> : sweep_impl<false, true, false>;
-  return track ? sweep_impl<false, false, true> : sweep_impl<false, false, false>;
+  if (rolling) return track ? sweep_impl<K, true, true> : sweep_impl<K, true, false>;
+  return track ? sweep_impl<K, false, true> : sweep_impl<K, false, false>;
+}
+
+// clip: the frictional kernel without data-dependent branches (ignored without friction).
+SweepFn pick_sweep(bool friction, bool rolling, bool track, bool clip)
+{
+  if (!friction) return pick_sweep_k<0>(rolling, track);
+  return clip ? pick_sweep_k<2>(rolling, track) : pick_sweep_k<1>(rolling, track);
 }
 
 // Sums the walls' velocity changes of this sweep over all ranks (walls are shared).
@@ -349,6 +363,13 @@ PetscErrorCode rank_colors(NcpProblem &P, int *color, int *ncolors)
   PetscFunctionReturn(0);
 }
 
+// SweepKernel auto: the clip kernel from this many owned rows (all ranks) on. Below, the
+// sweep order of a problem this small repeats or nearly repeats from sweep to sweep and
+// the branch predictor learns the open / stick / slide pattern (the 511-disk shear cell,
+// ~1000 rows: branch 8.3, clip 10.7 ns per update); from ~10^4 rows on, clip is faster
+// (10-20% per step at 10^4-10^6 disks, docs/performance.md).
+constexpr double kAutoClipRows = 4096;
+
 // The shared driver: sweeps, exchange, convergence test, divergence detection.
 PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStats *st)
 {
@@ -376,20 +397,29 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
   };
   if (var == Variant::Mixed) draw_parallel();
   const bool track = o.convergence != Convergence::Natural;
-  SweepFn sweep = pick_sweep(P.friction, P.rolling, track);
+  const SweepFn kernel_fn[2] = {pick_sweep(P.friction, P.rolling, track, false),
+                                 pick_sweep(P.friction, P.rolling, track, true)};
+  // SweepKernel: the kernel of every sweep of this solve (0 branch, 1 clip).
+  double n_owned_glob = 0;
+  PetscCall(NcpCountRows(P, st, &n_owned_glob));
+  int kern = 0;
+  if (P.friction) {
+    if (o.kernel == SweepKernel::Clip) kern = 1;
+    else if (o.kernel == SweepKernel::Auto) kern = n_owned_glob >= kAutoClipRows ? 1 : 0;
+  }
+  const SweepFn sweep = kernel_fn[kern];
   SweepAcc acc;
   acc.alpha = o.alpha;
   int my_color = 0, ncolors = 1;
   if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
   double ravg_prev = -1, ravg_first = -1, err_min = PETSC_MAX_REAL;
-  double n_owned_glob = 0;
-  PetscCall(NcpCountRows(P, st, &n_owned_glob));
   if (n_owned_glob == 0) PetscFunctionReturn(0);
   PetscInt it = 0;
   for (it = 1; it <= o.max_sweeps; ++it) {
     acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
     acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
     double t0 = MPI_Wtime(), t1 = t0;
+    st->sweeps_clip += kern;
     if (var == Variant::Colored) {
       for (int c = 0; c < ncolors; ++c) {
         const double ta = MPI_Wtime();
@@ -518,14 +548,17 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   const char *orders[] = {"random", "fixed", "blocked", "SweepOrder", "", nullptr};
   const char *convs[] = {"natural", "local", "global", "Convergence", "", nullptr};
   const char *phases[] = {"start", "inline", "end", "MixedPhase", "", nullptr};
+  const char *kernels[] = {"auto", "branch", "clip", "SweepKernel", "", nullptr};
   PetscFunctionBeginUser;
   PetscCall(NcpRegisterAll());
   PetscCall(PetscStrncpy(type, o->type.c_str(), sizeof(type)));
   PetscEnum ord = (PetscEnum)o->order, conv = (PetscEnum)o->convergence, phase = (PetscEnum)o->mixed_phase;
+  PetscEnum kern = (PetscEnum)o->kernel;
   PetscInt seed = (PetscInt)o->seed;
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Contact solver options", "NCP");
   PetscCall(PetscOptionsFList("-cd_solver_type", "NCP solver", "NcpSolve", NcpList, type, type, sizeof(type), &set));
   PetscCall(PetscOptionsEnum("-cd_nlgs_order", "Contact order in a sweep", "NcpSolve", orders, ord, &ord, &set));
+  PetscCall(PetscOptionsEnum("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same values), or the faster one as measured", "NcpSolve", kernels, kern, &kern, &set));
   PetscCall(PetscOptionsEnum("-cd_convergence", "Stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolve", convs, conv, &conv, &set));
   PetscCall(PetscOptionsReal("-cd_omega", "Relaxation factor", "NcpSolve", o->omega, &o->omega, &set));
   PetscCall(PetscOptionsReal("-cd_tol", "Tolerance on the natural-map error ||F||/||q||", "NcpSolve", o->tol, &o->tol, &set));
@@ -552,6 +585,7 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   o->order = (SweepOrder)ord;
   o->convergence = (Convergence)conv;
   o->mixed_phase = (MixedPhase)phase;
+  o->kernel = (SweepKernel)kern;
   o->seed = (std::uint64_t)seed;
   PetscCheck(o->omega > 0 && o->omega < 2, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_omega %g must lie in (0, 2)", o->omega);
   PetscCheck(o->tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must be positive", o->tol);
@@ -569,10 +603,11 @@ PetscErrorCode SolverOptionsView(const SolverOptions &o)
 {
   const char *orders[] = {"random", "fixed", "blocked"};
   const char *convs[] = {"natural", "local", "global"};
+  const char *kernels[] = {"auto", "branch", "clip"};
   PetscFunctionBeginUser;
   PetscCall(PetscPrintf(PETSC_COMM_WORLD,
-                        "  solver %s order %s omega %g convergence %s tol %g alpha %g max_sweeps %" PetscInt_FMT " seed %llu\n",
-                        o.type.c_str(), orders[(int)o.order], o.omega, convs[(int)o.convergence], o.tol, o.alpha,
+                        "  solver %s order %s kernel %s omega %g convergence %s tol %g alpha %g max_sweeps %" PetscInt_FMT " seed %llu\n",
+                        o.type.c_str(), orders[(int)o.order], kernels[(int)o.kernel], o.omega, convs[(int)o.convergence], o.tol, o.alpha,
                         o.max_sweeps, (unsigned long long)o.seed));
   if (o.type == "mixed")
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  mixed: parallel_fraction %g phase %s redraw %s\n", o.parallel_fraction,

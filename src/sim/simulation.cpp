@@ -163,6 +163,7 @@ PetscErrorCode Simulation::step()
   time_sweeps += last.solve.time_sweeps;
   contact_updates += last.solve.contact_updates;
   sweeps_total += last.solve.sweeps;
+  sweeps_clip_total += last.solve.sweeps_clip;
   steps_done += 1;
   if (last.solve.status == SolveStatus::Diverged) n_diverged += 1;
   if (decomposer) {
