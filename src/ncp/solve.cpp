@@ -558,7 +558,7 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Contact solver options", "NCP");
   PetscCall(PetscOptionsFList("-cd_solver_type", "NCP solver", "NcpSolve", NcpList, type, type, sizeof(type), &set));
   PetscCall(PetscOptionsEnum("-cd_nlgs_order", "Contact order in a sweep", "NcpSolve", orders, ord, &ord, &set));
-  PetscCall(PetscOptionsEnum("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same values), or the faster one as measured", "NcpSolve", kernels, kern, &kern, &set));
+  PetscCall(PetscOptionsEnum("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolve", kernels, kern, &kern, &set));
   PetscCall(PetscOptionsEnum("-cd_convergence", "Stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolve", convs, conv, &conv, &set));
   PetscCall(PetscOptionsReal("-cd_omega", "Relaxation factor", "NcpSolve", o->omega, &o->omega, &set));
   PetscCall(PetscOptionsReal("-cd_tol", "Tolerance on the natural-map error ||F||/||q||", "NcpSolve", o->tol, &o->tol, &set));
