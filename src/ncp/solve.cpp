@@ -79,7 +79,8 @@ NSCD_HOT_INLINE void relax(double omega, double mu, double rn0, double rt0, doub
 // two bodies; returns the new impulse (rn, rt) (and the rolling torque when on).
 // Kernel K: 0 frictionless, 1 frictional with branches (fastest when the open / stick /
 // slide pattern is predictable), 2 frictional without data-dependent branches (fastest
-// when it is not); 1 and 2 give the same values (see SweepKernel in ncp.hpp).
+// when it is not); 1 and 2 solve each single-contact problem to the same value (see
+// SweepKernel in ncp.hpp).
 template <int K>
 NSCD_HOT_INLINE void local_diag(double iWnn, double iWtt, double un, double ut, double mu, double &rn, double &rt)
 {
