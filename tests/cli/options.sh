@@ -22,6 +22,7 @@ expect_fail "cd_mu .* must be >= 0" -cd_scene chain -cd_mu -0.5
 expect_fail "cd_dt .* must be positive" -cd_scene chain -cd_dt -1
 expect_fail "cd_omega" -cd_scene chain -cd_omega 3
 expect_fail "Unknown solver type" -cd_scene chain -cd_solver_type nosolver
+expect_fail "Unknown option nosuch for -cd_nlgs_kernel" -cd_scene chain -cd_nlgs_kernel nosuch
 expect_fail "cd_steps" -cd_scene chain -cd_steps -2
 expect_fail "narrower than 4 diameters" -cd_scene packing -cd_n 3
 expect_fail "cannot open" -cd_scene chain -cd_n 1 -cd_load /nonexistent.h5
@@ -47,10 +48,14 @@ for f in c.h5 c.xdmf c.csv s.json; do [ -s "$T/$f" ] || { echo "FAIL: $f missing
 import json, sys
 d = json.load(open(sys.argv[1]))
 need = ["scene", "particles", "contacts", "ranks", "steps", "solver", "sweeps_total", "sweeps_last", "error_last",
-        "max_penetration", "time_detect", "time_solve", "time_integrate", "time_total", "ns_per_contact_update"]
+        "max_penetration", "time_detect", "time_solve", "time_integrate", "time_total", "ns_per_contact_update",
+        "kernel", "sweeps_clip_total", "git_rev"]
 miss = [k for k in need if k not in d]
 if miss: print("FAIL: summary lacks", miss); sys.exit(1)
 if d["particles"] != 16 or d["steps"] != 3: print("FAIL: summary values", d["particles"], d["steps"]); sys.exit(1)
+# The chain is frictionless: one kernel, never the clip one.
+if d["kernel"] != "auto" or d["sweeps_clip_total"] != 0: print("FAIL: kernel", d["kernel"], d["sweeps_clip_total"]); sys.exit(1)
+if not d["git_rev"]: print("FAIL: empty git_rev"); sys.exit(1)
 print("ok: summary keys")
 PY
 h5dump -H "$T/c.h5" > /dev/null || { echo "FAIL: h5dump cannot read the snapshot"; fail=1; }
