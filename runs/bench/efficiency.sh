@@ -7,7 +7,8 @@
 # The runs are paired: repetition r runs 1 rank, then 2 ranks, back to back, so a slow
 # period of the (shared, virtual) machine hits both members of a pair. Single runs of
 # one configuration vary by up to 15% here; the table gives the efficiency of the
-# minimum times and the median and range of the per-pair efficiencies.
+# minimum times and the median and range of the per-pair efficiencies. EXTRA: further
+# nscd-bench options for every run (e.g. EXTRA="-cd_nlgs_kernel branch").
 set -euo pipefail
 cd "$(dirname "$0")"
 B=${B:-../../build}
@@ -20,7 +21,7 @@ for r in $(seq 1 $REPS); do
   for np in 1 2; do
     mpiexec -n $np --bind-to core "$B/nscd-bench" -cd_n 2000 -cd_bench_sizes "$SIZES" -cd_bench_orders blocked \
       -cd_bench_sweeps 50 -cd_bench_steps ${STEPS:-21} -cd_partition_type orb -cd_bench_base "$BASE" \
-      -cd_bench_csv efficiency_np${np}_rep$r.csv > /dev/null
+      -cd_bench_csv efficiency_np${np}_rep$r.csv ${EXTRA:-} > /dev/null
   done
 done
 /usr/bin/python3 - $REPS <<'PY'
