@@ -144,6 +144,26 @@ Grid make_grid(const Scene &s, double cell)
   return g;
 }
 
+// Counting sort of the particles [0, n) by cell (stable): cellof[k] is the cell of k,
+// start[c] .. start[c + 1] the range of cell c in idx, idx the particles in cell order.
+// O(n + cells); the vectors are resized here (callers keep them to reuse their memory).
+void bin_by_cell(const Scene &s, const Grid &g, PetscInt n, std::vector<PetscInt> &cellof,
+                 std::vector<PetscInt> &start, std::vector<PetscInt> &idx, std::vector<PetscInt> &fill)
+{
+  const Particles &p = s.p;
+  const PetscInt ncell = g.ncx * g.ncy;
+  start.assign(ncell + 1, 0);
+  cellof.resize(n);
+  idx.resize(n);
+  for (PetscInt k = 0; k < n; ++k) {
+    cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
+    start[cellof[k] + 1]++;
+  }
+  for (PetscInt c = 0; c < ncell; ++c) start[c + 1] += start[c];
+  fill.assign(start.begin(), start.end() - 1);
+  for (PetscInt k = 0; k < n; ++k) idx[fill[cellof[k]]++] = k;
+}
+
 } // namespace
 
 namespace {
@@ -162,19 +182,9 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
   PetscInt tested = 0;
   if (n > 0) {
     Grid g = make_grid(s, cell);
-    const PetscInt ncell = g.ncx * g.ncy;
     // Cell lists in buffers kept between calls (fresh pages every step cost page faults).
     static std::vector<PetscInt> start, idx, cellof, fill;
-    start.assign(ncell + 1, 0);
-    idx.resize(n);
-    cellof.resize(n);
-    for (PetscInt k = 0; k < n; ++k) {
-      cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
-      start[cellof[k] + 1]++;
-    }
-    for (PetscInt k = 0; k < ncell; ++k) start[k + 1] += start[k];
-    fill.assign(start.begin(), start.end() - 1);
-    for (PetscInt k = 0; k < n; ++k) idx[fill[cellof[k]]++] = k;
+    bin_by_cell(s, g, n, cellof, start, idx, fill);
     // Room for 3 contacts per particle, with headroom: a capacity of exactly 3 n would be
     // reallocated (and its pages faulted in again) whenever n grows by one.
     const size_t need = 3 * (size_t)n;
@@ -279,19 +289,10 @@ void sort_particles_by_cell(Scene &s, double cell)
   const PetscInt n = p.n_native;
   if (n < 2) return;
   Grid g = make_grid(s, cell);
-  std::vector<PetscInt> cellof(n), perm(n);
-  for (PetscInt k = 0; k < n; ++k) cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
-  const PetscInt ncell = g.ncx * g.ncy;
-  if (ncell <= 4 * n + 1024) {
-    // Counting sort by cell: O(N + cells), the same (stable) permutation as a stable sort.
-    std::vector<PetscInt> start(ncell + 1, 0);
-    for (PetscInt k = 0; k < n; ++k) start[cellof[k] + 1]++;
-    for (PetscInt c = 0; c < ncell; ++c) start[c + 1] += start[c];
-    for (PetscInt k = 0; k < n; ++k) perm[start[cellof[k]]++] = k;
-  } else {
-    for (PetscInt k = 0; k < n; ++k) perm[k] = k;
-    std::stable_sort(perm.begin(), perm.end(), [&](PetscInt a, PetscInt b) { return cellof[a] < cellof[b]; });
-  }
+  // The detection's counting sort by cell (bin_by_cell): the stable permutation into cell
+  // order. The natives only: ghosts, if any, stay behind them.
+  std::vector<PetscInt> cellof, start, perm, fill;
+  bin_by_cell(s, g, n, cellof, start, perm, fill);
   bool identity = true;
   for (PetscInt k = 0; k < n && identity; ++k) identity = perm[k] == k;
   if (identity) return;

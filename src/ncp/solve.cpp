@@ -398,17 +398,11 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
   };
   if (var == Variant::Mixed) draw_parallel();
   const bool track = o.convergence != Convergence::Natural;
-  const SweepFn kernel_fn[2] = {pick_sweep(P.friction, P.rolling, track, false),
-                                 pick_sweep(P.friction, P.rolling, track, true)};
-  // SweepKernel: the kernel of every sweep of this solve (0 branch, 1 clip).
+  // SweepKernel: one kernel for every sweep of this solve (clip or branch).
   double n_owned_glob = 0;
   PetscCall(NcpCountRows(P, st, &n_owned_glob));
-  int kern = 0;
-  if (P.friction) {
-    if (o.kernel == SweepKernel::Clip) kern = 1;
-    else if (o.kernel == SweepKernel::Auto) kern = n_owned_glob >= kAutoClipRows ? 1 : 0;
-  }
-  const SweepFn sweep = kernel_fn[kern];
+  const bool clip = P.friction && (o.kernel == SweepKernel::Clip || (o.kernel == SweepKernel::Auto && n_owned_glob >= kAutoClipRows));
+  const SweepFn sweep = pick_sweep(P.friction, P.rolling, track, clip);
   SweepAcc acc;
   acc.alpha = o.alpha;
   int my_color = 0, ncolors = 1;
@@ -420,7 +414,6 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
     acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
     acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
     double t0 = MPI_Wtime(), t1 = t0;
-    st->sweeps_clip += kern;
     if (var == Variant::Colored) {
       for (int c = 0; c < ncolors; ++c) {
         const double ta = MPI_Wtime();
@@ -485,6 +478,7 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
     }
   }
   st->sweeps = std::min(it, o.max_sweeps);
+  st->sweeps_clip = clip ? st->sweeps : 0;
   PetscCall(final_error(P, st));
   if (!std::isfinite(st->error)) st->status = SolveStatus::Diverged;
   PetscFunctionReturn(0);

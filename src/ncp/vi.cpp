@@ -60,7 +60,7 @@ PetscErrorCode NcpSolveVI(NcpProblem &P, const SolverOptions &o, SolveStats *st)
             "(this problem has mu_P = %g, largest wall mu in contact %g, mu_r = %g)",
             P.mu_p, mw, P.mu_r);
   }
-  const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned, n = npp + npw;
+  const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned;
   double n_glob = 0;
   PetscCall(NcpCountRows(P, st, &n_glob));
   if (n_glob == 0) PetscFunctionReturn(0);
