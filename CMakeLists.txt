@@ -10,6 +10,18 @@ endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -march=native")
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
+# Sanitizer build (./test.sh --sanitize, in build-sanitize): ASan + UBSan on every target
+# of the project (not on PETSc/MPI), -O1 -g so that the suite runs in reasonable time, and
+# any UBSan finding aborts. The tests see NSCD_SANITIZE (compile definition for the
+# GoogleTest executables, environment variable for tests/cli) and use smaller problems
+# where their physics allows it. docs/build-and-run.md, "Sanitizers".
+option(NSCD_SANITIZE "Build with -fsanitize=address,undefined (tests use smaller problems)" OFF)
+if(NSCD_SANITIZE)
+  set(NSCD_SAN_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_compile_options(${NSCD_SAN_FLAGS} -O1 -g)
+  add_link_options(${NSCD_SAN_FLAGS})
+endif()
+
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(PETSC REQUIRED IMPORTED_TARGET PETSc>=3.18)
 pkg_check_modules(HDF5MPI REQUIRED IMPORTED_TARGET hdf5-openmpi)
@@ -50,10 +62,29 @@ target_link_libraries(nscd_gtest_main PUBLIC nscd GTest::gtest)
 target_include_directories(nscd_gtest_main PUBLIC ${PROJECT_SOURCE_DIR}/tests/support)
 file(GLOB NSCD_TESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/test_*.cpp)
 set(NSCD_TEST_ENV "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1;NSCD_SOURCE_DIR=${PROJECT_SOURCE_DIR};NSCD_BINARY_DIR=${PROJECT_BINARY_DIR}")
+if(NSCD_SANITIZE)
+  # halt_on_error: the first report ends the process with a non-zero exit, so the test fails.
+  # Leaks are off by default: OpenMPI 4.1 dlcloses its MCA components (this build has no
+  # mca_base_component_disable_dlclose), so its own exit-time leaks have "<unknown module>"
+  # frames that no suppression can match, unless every malloc is unwound in full
+  # (fast_unwind_on_malloc=0, about 1.8x slower). To check leaks too, configure with
+  #   -DNSCD_ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:fast_unwind_on_malloc=0
+  # tests/sanitize/lsan.supp then mutes only stacks through OpenMPI, PETSc and hwloc.
+  set(NSCD_ASAN_OPTIONS "halt_on_error=1:detect_leaks=0"
+      CACHE STRING "ASAN_OPTIONS of the tests in the sanitizer build")
+  list(APPEND NSCD_TEST_ENV
+       "NSCD_SANITIZE=1"
+       "ASAN_OPTIONS=${NSCD_ASAN_OPTIONS}"
+       "LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/sanitize/lsan.supp:print_suppressions=0"
+       "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+endif()
 foreach(t ${NSCD_TESTS})
   get_filename_component(name ${t} NAME_WE)
   add_executable(${name} ${t})
   target_link_libraries(${name} PRIVATE nscd_gtest_main)
+  if(NSCD_SANITIZE)
+    target_compile_definitions(${name} PRIVATE NSCD_SANITIZE=1)
+  endif()
   set(ranks 1)
   if(name MATCHES "_mpi$")
     set(ranks 1 2 3 4)

@@ -71,7 +71,8 @@ TEST_P(Colored, SweepCountDoesNotGrowWithRanks)
 }
 
 INSTANTIATE_TEST_SUITE_P(Scenes, Colored,
-                         ::testing::Values(std::make_tuple("chain", (PetscInt)32, "orb"), std::make_tuple("chain", (PetscInt)32, "strips"),
+                         ::testing::Values(std::make_tuple("chain", nscd_test::sized<PetscInt>(32, 16), "orb"),
+                                           std::make_tuple("chain", nscd_test::sized<PetscInt>(32, 16), "strips"),
                                            std::make_tuple("lattice", (PetscInt)100, "orb")));
 
 TEST(Colored, HybridNlgsGrowsWhereColoredDoesNot)
@@ -79,7 +80,8 @@ TEST(Colored, HybridNlgsGrowsWhereColoredDoesNot)
   // The control: on > 2 ranks the hybrid nlgs needs more sweeps than on one (thesis 9.5.3).
   const int size = nscd_test::world_size();
   Result one, many;
-  ASSERT_EQ(Solve("chain", 32, "nlgs", "orb", false, &one), 0);
-  ASSERT_EQ(Solve("chain", 32, "nlgs", "orb", true, &many), 0);
+  const PetscInt n = nscd_test::sized<PetscInt>(32, 16);
+  ASSERT_EQ(Solve("chain", n, "nlgs", "orb", false, &one), 0);
+  ASSERT_EQ(Solve("chain", n, "nlgs", "orb", true, &many), 0);
   if (size >= 2) EXPECT_GT(many.sweeps, one.sweeps);
 }

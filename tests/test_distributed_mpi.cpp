@@ -77,7 +77,9 @@ TEST(Distributed, ChainCarriesFEverywhere)
 {
   const int np = world_size();
   const double F = 2.5;
-  for (PetscInt n : {16, 24, 32}) {
+  // Sanitizer build: chains of 12 and 16 (sweeps grow as n^2; check_interval 1).
+  const std::vector<PetscInt> sizes = nscd_test::kSanitize ? std::vector<PetscInt>{12, 16} : std::vector<PetscInt>{16, 24, 32};
+  for (PetscInt n : sizes) {
     ChainRun ref;
     ASSERT_EQ(RunChain("", n, F, false, &ref), 0);
     for (const char *type : {"orb", "strips", "metis"}) {
@@ -268,7 +270,7 @@ TEST(Distributed, ShearMigrationConservesAndMatchesOneRank)
     o.repartition_interval = 5;  // metis: repartition every 5 steps
     o.repartition_imbalance = 1.0;
     StepCheck chk;
-    ASSERT_EQ(RunPacking(o, 20, base, mem, 1e-8, &chk), 0);
+    ASSERT_EQ(RunPacking(o, nscd_test::sized<PetscInt>(20, 8), base, mem, 1e-8, &chk), 0);
     PetscPrintf(PETSC_COMM_WORLD, "shear %-6s ranks %d: migrated %d, rebalances %d, repartitions %d, p max %.3f, max |x - x_1rank| %.2e\n",
                 type, world_size(), (int)chk.migrated, (int)chk.rebalances, (int)chk.repartitions, chk.p_max, chk.max_dx);
     NSCD_EXPECT_ALL(chk.ids_ok);
@@ -295,7 +297,7 @@ TEST(Distributed, PackingStepsKeepIdsAndContacts)
     o.lb_by_contacts = PETSC_TRUE;  // orb: deterministic balancing of the contact counts
     o.lb_threshold = 0.02;
     StepCheck chk;
-    ASSERT_EQ(RunPacking(o, 20, base, mem, 1e-4, &chk), 0);
+    ASSERT_EQ(RunPacking(o, nscd_test::sized<PetscInt>(20, 10), base, mem, 1e-4, &chk), 0);
     PetscPrintf(PETSC_COMM_WORLD, "packing %-6s ranks %d: migrated %d, rebalances %d, repartitions %d, p max %.3f, max |x - x_1rank| %.2e\n",
                 type, world_size(), (int)chk.migrated, (int)chk.rebalances, (int)chk.repartitions, chk.p_max, chk.max_dx);
     NSCD_EXPECT_ALL(chk.ids_ok);
@@ -498,7 +500,7 @@ TEST(Distributed, SharesAndRollingFrictionFollowOneRank)
     DecomposeOptions o;
     o.type = type;
     StepCheck chk;
-    ASSERT_EQ(RunPacking(o, 10, base, mem, 1e-8, &chk, true), 0);
+    ASSERT_EQ(RunPacking(o, nscd_test::sized<PetscInt>(10, 5), base, mem, 1e-8, &chk, true), 0);
     PetscPrintf(PETSC_COMM_WORLD, "shares+rolling %-6s ranks %d: migrated %d, p max %.3f, %.0f B/sweep, max |x - x_1rank| %.2e\n", type, world_size(),
                 (int)chk.migrated, chk.p_max, chk.bytes, chk.max_dx);
     NSCD_EXPECT_ALL(chk.ids_ok);

@@ -223,7 +223,8 @@ TEST(Invariance, ForceOrientationAndStressProfileIndependentOfRanks)
     NSCD_EXPECT_ALL(!SameFphi(turned, s1, s2, noise));
     NSCD_EXPECT_ALL(!SameFphi(flat, s1, s2, noise));
     std::vector<double> jump = s1.syy;
-    jump[jump.size() / 2] *= 1.05;
+    // 5% away from P (a stripe at 0.98 P times 1.05 would still pass).
+    jump[jump.size() / 2] *= jump[jump.size() / 2] >= 1 ? 1.05 : 0.95;
     NSCD_EXPECT_ALL(WorstStripe(jump) >= 0.03);
   }
 

@@ -132,7 +132,9 @@ TEST(Stability, ApgdWithFrozenDeSaxceTermSolvesTheCoulombProblem)
   sim.solver.apgd_s_every = 50;
   sim.solver.convergence = Convergence::Natural;
   sim.solver.tol = 1e-5;
-  sim.solver.max_sweeps = 50000;
+  // The packing depends on the build's rounding (FMA or not); in the -O1 sanitizer build
+  // the frozen-s iteration is at 1.02e-5 after 50000 iterations, still decreasing.
+  sim.solver.max_sweeps = 100000;
   ASSERT_EQ(sim.setup(), 0);
   sim.clear_impulses();
   ASSERT_EQ(sim.solve_only(), 0);

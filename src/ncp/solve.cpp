@@ -540,21 +540,24 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
 {
   char type[64];
   PetscBool set;
-  const char *orders[] = {"random", "fixed", "blocked", "SweepOrder", "", nullptr};
-  const char *convs[] = {"natural", "local", "global", "Convergence", "", nullptr};
-  const char *phases[] = {"start", "inline", "end", "MixedPhase", "", nullptr};
-  const char *kernels[] = {"auto", "branch", "clip", "SweepKernel", "", nullptr};
+  const char *orders[] = {"random", "fixed", "blocked"};
+  const char *convs[] = {"natural", "local", "global"};
+  const char *phases[] = {"start", "inline", "end"};
+  const char *kernels[] = {"auto", "branch", "clip"};
   PetscFunctionBeginUser;
   PetscCall(NcpRegisterAll());
   PetscCall(PetscStrncpy(type, o->type.c_str(), sizeof(type)));
-  PetscEnum ord = (PetscEnum)o->order, conv = (PetscEnum)o->convergence, phase = (PetscEnum)o->mixed_phase;
-  PetscEnum kern = (PetscEnum)o->kernel;
+  // The enum options are read as PetscInt by PetscOptionsEList (what PetscOptionsEnum does
+  // inside, the same -help text and messages): a PetscEnum holding 2 is not a valid value of
+  // that one-enumerator C++ type (UBSan, defect 13).
+  PetscInt ord = (PetscInt)o->order, conv = (PetscInt)o->convergence, phase = (PetscInt)o->mixed_phase;
+  PetscInt kern = (PetscInt)o->kernel;
   PetscInt seed = (PetscInt)o->seed;
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Contact solver options", "NCP");
   PetscCall(PetscOptionsFList("-cd_solver_type", "NCP solver", "NcpSolve", NcpList, type, type, sizeof(type), &set));
-  PetscCall(PetscOptionsEnum("-cd_nlgs_order", "Contact order in a sweep", "NcpSolve", orders, ord, &ord, &set));
-  PetscCall(PetscOptionsEnum("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolve", kernels, kern, &kern, &set));
-  PetscCall(PetscOptionsEnum("-cd_convergence", "Stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolve", convs, conv, &conv, &set));
+  PetscCall(PetscOptionsEList("-cd_nlgs_order", "Contact order in a sweep", "NcpSolve", orders, 3, orders[ord], &ord, &set));
+  PetscCall(PetscOptionsEList("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolve", kernels, 3, kernels[kern], &kern, &set));
+  PetscCall(PetscOptionsEList("-cd_convergence", "Stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolve", convs, 3, convs[conv], &conv, &set));
   PetscCall(PetscOptionsReal("-cd_omega", "Relaxation factor", "NcpSolve", o->omega, &o->omega, &set));
   PetscCall(PetscOptionsReal("-cd_tol", "Tolerance on the natural-map error ||F||/||q||", "NcpSolve", o->tol, &o->tol, &set));
   PetscCall(PetscOptionsReal("-cd_alpha", "Threshold of the thesis criteria I and II", "NcpSolve", o->alpha, &o->alpha, &set));
@@ -563,7 +566,7 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCall(PetscOptionsInt("-cd_check_interval", "Sweeps between natural-map error checks", "NcpSolve", o->check_interval, &o->check_interval, &set));
   PetscCall(PetscOptionsInt("-cd_block_size", "Contacts per block (order blocked)", "NcpSolve", o->block_size, &o->block_size, &set));
   PetscCall(PetscOptionsReal("-cd_parallel_fraction", "Share of contacts updated from old values (solver mixed)", "NcpSolve", o->parallel_fraction, &o->parallel_fraction, &set));
-  PetscCall(PetscOptionsEnum("-cd_mixed_phase", "When the mixed update solves its parallel contacts: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolve", phases, phase, &phase, &set));
+  PetscCall(PetscOptionsEList("-cd_mixed_phase", "When the mixed update solves its parallel contacts: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolve", phases, 3, phases[phase], &phase, &set));
   PetscCall(PetscOptionsBool("-cd_mixed_redraw", "Draw the mixed update's parallel set anew every sweep (default: once per solve)", "NcpSolve", o->mixed_redraw, &o->mixed_redraw, &set));
   PetscCall(PetscOptionsReal("-cd_divergence_factor", "Error growth over its minimum that counts as divergence", "NcpSolve", o->divergence_factor, &o->divergence_factor, &set));
   PetscCall(PetscOptionsInt("-cd_solver_seed", "Seed of the random sweep order", "NcpSolve", seed, &seed, &set));

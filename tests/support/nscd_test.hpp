@@ -17,6 +17,16 @@
 #include <string>
 
 namespace nscd_test {
+// The sanitizer build (./test.sh --sanitize, -DNSCD_SANITIZE=ON) runs 10-60x slower, and
+// on 3-4 oversubscribed ranks every ghost exchange waits for a scheduler slice: the
+// slowest tests use sized(normal, sanitized), a smaller problem with the same assertions.
+#ifdef NSCD_SANITIZE
+inline constexpr bool kSanitize = true;
+#else
+inline constexpr bool kSanitize = false;
+#endif
+template <class T> constexpr T sized(T normal, T sanitized) { return kSanitize ? sanitized : normal; }
+
 inline int world_size()
 {
   int s;
