@@ -23,6 +23,7 @@ static const char help[] =
 // seconds_min: the same mean of the per-step minimum of the sweep loop over ranks (the
 // sweep imbalance between ranks is seconds / seconds_min). Speedup S = T_1 / T_Np and efficiency S / Np follow from
 // two runs (runs/bench/efficiency.py).
+#include "nscd/options.hpp"
 #include "nscd/version.hpp"
 #include "nscd/app.hpp"
 #include "nscd/distribute.hpp"
@@ -49,6 +50,7 @@ static PetscErrorCode Run()
   PetscInt sizes[16] = {1000, 10000, 100000, 1000000}, nsizes = 16, sweeps = 20, nsteps = 1;
   char orders_s[256] = "fixed,blocked,random", csv[PETSC_MAX_PATH_LEN] = "";
   PetscBool set;
+  for (const char *o : {"-cd_bench_sizes", "-cd_bench_sweeps", "-cd_bench_steps"}) PetscCall(OptionsCheckIntText(PETSC_COMM_WORLD, o));
   PetscCall(PetscOptionsGetIntArray(nullptr, nullptr, "-cd_bench_sizes", sizes, &nsizes, &set));
   if (!set) nsizes = 4;
   PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_bench_sweeps", &sweeps, nullptr));

@@ -15,6 +15,7 @@ static const char help[] =
 //   2. Build (or restart) the scene.
 //   3. Step; measure every -cd_measure_every steps; write snapshots.
 //   4. Write the summary; exit non-zero on a diverged solve when asked to.
+#include "nscd/options.hpp"
 #include "nscd/version.hpp"
 #include "nscd/io.hpp"
 #include "nscd/measure.hpp"
@@ -58,22 +59,24 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscBool set;
   PetscFunctionBeginUser;
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Run options", "nscd-sim");
-  PetscCall(PetscOptionsInt("-cd_steps", "Time steps to run", "", o->steps, &o->steps, &set));
+  PetscCall(NscdOptionsInt("-cd_steps", "Time steps to run", "", o->steps, &o->steps, &set));
   PetscCall(PetscOptionsString("-cd_output", "Base path of the HDF5 (.h5) and XDMF (.xdmf) snapshots", "", o->output, o->output, sizeof(o->output), &set));
-  PetscCall(PetscOptionsInt("-cd_output_every", "Steps between snapshots (0: first and last)", "", o->output_every, &o->output_every, &set));
+  PetscCall(NscdOptionsInt("-cd_output_every", "Steps between snapshots (0: first and last)", "", o->output_every, &o->output_every, &set));
   PetscCall(PetscOptionsString("-cd_summary", "JSON summary file", "", o->summary, o->summary, sizeof(o->summary), &set));
   PetscCall(PetscOptionsString("-cd_csv", "Per-step CSV (default: <output>.csv when -cd_output is set)", "", o->csv, o->csv, sizeof(o->csv), &set));
   PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass are given)", "", o->load, o->load, sizeof(o->load), &set));
-  PetscCall(PetscOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
-  PetscCall(PetscOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
-  PetscCall(PetscOptionsReal("-cd_steady_fraction", "Fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
+  PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
+  PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
+  PetscCall(NscdOptionsReal("-cd_steady_fraction", "Fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
   PetscCall(PetscOptionsBool("-cd_from_scratch", "Forget the impulses before every solve (forces from scratch)", "", o->from_scratch, &o->from_scratch, &set));
   PetscCall(PetscOptionsBool("-cd_error_if_not_converged", "Exit non-zero when a solve diverges or hits the sweep cap", "", o->error_if_not_converged, &o->error_if_not_converged, &set));
   PetscCall(PetscOptionsBool("-cd_quiet", "Print only the summary", "", o->quiet, &o->quiet, &set));
   PetscCall(PetscOptionsString("-cd_export", "Write the NCP of one step (W, q, mu and the solution) as an FCLIB HDF5 file", "", o->export_file, o->export_file, sizeof(o->export_file), &set));
-  PetscCall(PetscOptionsInt("-cd_export_step", "Step whose NCP -cd_export writes (-1: the last)", "", o->export_step, &o->export_step, &set));
-  PetscCall(PetscOptionsInt("-cd_sort_interval", "Steps between spatial re-sorts of the particles (0: never)", "", sim->sort_interval, &sim->sort_interval, &set));
-  PetscCall(PetscOptionsReal("-cd_contact_margin", "Gap below which a pair is a contact, added to 2 v_max dt", "", sim->detect_opts.margin, &sim->detect_opts.margin, &set));
+  PetscCall(NscdOptionsInt("-cd_export_step", "Step whose NCP -cd_export writes (-1: the last)", "", o->export_step, &o->export_step, &set));
+  PetscCall(NscdOptionsInt("-cd_sort_interval", "Steps between spatial re-sorts of the particles (0: never)", "", sim->sort_interval, &sim->sort_interval, &set));
+  PetscCall(NscdOptionsReal("-cd_contact_margin", "Gap below which a pair is a contact, added to 2 v_max dt", "", sim->detect_opts.margin, &sim->detect_opts.margin, &set));
+  PetscBool strict = PETSC_FALSE;
+  PetscCall(PetscOptionsBool("-cd_options_strict", "Unused -cd_ options are an error (default: a warning each)", "", strict, &strict, &set));
   PetscOptionsEnd();
   PetscCheck(sim->detect_opts.margin >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_contact_margin must be >= 0");
   PetscCheck(o->steps >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steps %" PetscInt_FMT " must be >= 0", o->steps);
@@ -144,6 +147,9 @@ PetscErrorCode Run()
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  steps %" PetscInt_FMT " output '%s' every %" PetscInt_FMT " summary '%s' csv '%s' measure_every %" PetscInt_FMT " from_scratch %d\n",
                           ro.steps, ro.output, ro.output_every, ro.summary, ro.csv, ro.measure_every, (int)ro.from_scratch));
   }
+  // Every option is read by now: report the -cd_ options nothing read (misspellings)
+  // before the scene is built.
+  PetscCall(OptionsReportUnused(PETSC_COMM_WORLD, "nscd-sim", nullptr));
   // 2. Scene.
   double t_build = MPI_Wtime();
   if (ro.load[0]) sp.prep_steps = 0;  // the geometry comes from the file: skip the compression
@@ -301,12 +307,15 @@ PetscErrorCode Run()
     .add("sweeps_clip_total", (long long)sim.sweeps_clip_total)
     .add("status_last", to_string(sim.last.solve.status)).add("not_converged_steps", (long long)not_converged)
     .add("diverged_steps", (long long)sim.n_diverged).add("stopped_at_step", (long long)diverged_at).add("error_last", sim.last.solve.error)
-    .add("error_siconos_last", sim.last.solve.error_siconos).add("max_penetration", sim.last.max_penetration)
+    .add("error_siconos_last", sim.last.solve.error_siconos).add("error_signorini_last", sim.last.solve.error_signorini).add("max_penetration", sim.last.max_penetration)
     .add("max_coulomb_violation", sim.last.max_coulomb).add("time_detect", sim.time_detect).add("time_assemble", sim.time_assemble)
     .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", t_output)
     .add("time_measure", t_measure).add("time_total", time_total).add("time_sweeps", sim.time_sweeps)
     .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", git_revision())
-    .add("prep_steps_done", (long long)prep_steps_done).add("prep_capped", prep_capped);
+    .add("prep_steps_done", (long long)prep_steps_done).add("prep_capped", prep_capped)
+    // Same options and rank count give bitwise the same run unless orb balances on measured
+    // times (docs/build-and-run.md, "Failure behaviour and reproducibility").
+    .add("reproducible", !dist || dist->reproducible());
   if (dist) {
     const DecomposeStats &ds = dist->stats();
     JsonWriter d;

@@ -24,6 +24,7 @@ static const char help[] =
 #include <string>
 #include <vector>
 
+#include "nscd/options.hpp"
 #include "nscd/app.hpp"
 #include "nscd/assembled.hpp"
 #include "nscd/fclib.hpp"
@@ -87,9 +88,12 @@ PetscErrorCode run()
   PetscCall(PetscOptionsBool("-metis", "Partition the contacts with METIS (else contiguous blocks)", "", metis,
                              &metis, nullptr));
   PetscCall(PetscOptionsBool("-guess", "Start from the file's /solution/r (else r = 0)", "", guess, &guess, nullptr));
+  PetscBool strict = PETSC_FALSE;
+  PetscCall(PetscOptionsBool("-options_strict", "Unused -cd_ options are an error (default: a warning each)", "", strict, &strict, nullptr));
   PetscOptionsEnd();
   nscd::AssembledSolveSettings s;
   PetscCall(nscd::assembled_settings_from_options(comm, &s));
+  PetscCall(nscd::OptionsReportUnused(comm, "nscd-solve", nullptr));
   if (!file[0]) {
     if (help_given) PetscFunctionReturn(0);
     SETERRQ(comm, PETSC_ERR_USER_INPUT, "no input file (nscd-solve FILE.hdf5 [options]; -help lists the options)");
@@ -123,6 +127,7 @@ PetscErrorCode run()
   out += ", \"status\": \"" + res.status + "\"";
   out += ", \"error\": " + num(res.err.error);
   out += ", \"error_siconos\": " + num(res.err.error_siconos);
+  out += ", \"error_signorini\": " + num(res.err.signorini);
   out += ", \"time\": " + num(res.time);
   out += ", \"tol\": " + num(s.tol);
   out += ", \"edge_cut\": " + std::to_string(P.edge_cut);

@@ -95,7 +95,12 @@ PetscErrorCode assembled_scatter_original(const AssembledProblem &P, const std::
 struct NcpError {
   double error = 0;          // ||F|| / ||q||
   double error_siconos = 0;  // ||F|| / max(||q||, ||r||, ||u||)
+  // ||min(r_n, u_n)|| / ||q||: Signorini's complementarity alone. The natural map of the
+  // de Saxce form is blinded by a large mu (an open contact penetrating at u_n costs only
+  // ~|u_n| / mu in F), this term is not: a solve converges only when both are <= tol.
+  double signorini = 0;
   double norm_F = 0, norm_q = 0, norm_r = 0, norm_u = 0;
+  double stop_value() const { return error > signorini ? error : signorini; }
 };
 // u = W r + q (MatMult). Collective.
 PetscErrorCode assembled_compute_u(const AssembledProblem &P, Vec r, Vec u);

@@ -51,7 +51,9 @@ namespace nscd {
 struct DecomposeOptions {
   std::string type = "orb";          // -cd_partition_type: orb metis ptscotch hierarch strips
   double width_factor = 2.2;         // -cd_boundary_width: l = max(f r_max, 2 r_max + range)
-  double lb_threshold = 0.1;         // -cd_lb_threshold: sigma_T* (orb); < 0: never
+  // -cd_lb_threshold: sigma_T* (orb); < 0: never. Balancing on measured times (the
+  // thesis's, the default) makes runs on several ranks not bitwise reproducible.
+  double lb_threshold = 0.1;
   double lb_relax = 1.0;             // -cd_lb_relax: share moved per balance (1 = thesis)
   PetscInt lb_interval = 1;          // -cd_lb_interval: steps between load-balance tests
   // -cd_lb_by_contacts: balance the owned contact count instead of the measured compute
@@ -130,6 +132,10 @@ public:
   Partitioner *partitioner() const { return part_.get(); }
   const CellGrid &grid() const { return grid_; }
   std::string describe() const;
+  // True when the run is bitwise reproducible (same options, same rank count): false only
+  // when orb balances its cuts on measured compute times (-cd_lb_threshold >= 0 without
+  // -cd_lb_by_contacts, the default), which differ from run to run.
+  bool reproducible() const;
   // Global view for tests and output: every native's global id (gathered on all ranks, sorted).
   PetscErrorCode gather_ids(const Simulation &sim, std::vector<PetscInt> *ids) const;
 

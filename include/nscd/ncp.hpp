@@ -92,6 +92,10 @@ struct SolveStats {
   SolveStatus status = SolveStatus::MaxSweeps;
   double error = 0;           // ||F|| / ||q|| (natural map)
   double error_siconos = 0;   // ||F|| / max(||q||, ||R||, ||u||)
+  // ||min(r_n, u_n)|| / ||q||: Signorini alone, which a large mu cannot hide (the natural
+  // map of the de Saxce form charges a penetration u_n < 0 only ~|u_n| / mu). The
+  // natural-map test converges only when both error and error_signorini are <= tol.
+  double error_signorini = 0;
   double crit_local = 0;      // last value of criterion I (fraction of failing contacts)
   double crit_global = 0;     // last value of criterion II
   double time_sweeps = 0;     // seconds spent in sweeps (the ns/update figure)
@@ -141,7 +145,8 @@ public:
   // Writes the solved velocities back to the scene (native particles and walls).
   void store_velocities(Scene &s) const;
   // Global natural-map error: returns ||F||^2, ||R||^2, ||u||^2 over owned contacts.
-  PetscErrorCode residual(double *F2, double *R2, double *u2) const;
+  // S2 (optional): sum of min(r_n, u_n)^2, Signorini's complementarity alone.
+  PetscErrorCode residual(double *F2, double *R2, double *u2, double *S2 = nullptr) const;
   PetscInt n_owned() const { return c->n_owned(); }
   // A work copy for operator applications (free velocities, power iterations): the
   // bodies, walls, flags and exchanger of this problem over the contact copy *c.
@@ -160,7 +165,7 @@ PetscErrorCode SolverOptionsView(const SolverOptions &opt);
 extern PetscFunctionList NcpList;
 
 // Helpers of the shared driver (solve.cpp) for solvers in other files.
-// Sets st->error and st->error_siconos from the natural-map residual (collective).
+// Sets st->error, st->error_siconos and st->error_signorini from the residual (collective).
 PetscErrorCode NcpFinalError(NcpProblem &prob, SolveStats *st);
 // *n_glob = contacts owned over all ranks; when 0, st->status is set to Converged (nothing
 // to solve). Collective.

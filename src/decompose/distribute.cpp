@@ -1,5 +1,6 @@
 // The distributed step (distribute.hpp): ghosts, contact ownership, PetscSF ghost
 // updates, migration and load balancing (thesis 9.4.1-9.4.3).
+#include "nscd/options.hpp"
 #include "nscd/distribute.hpp"
 #include "nscd/detect.hpp"
 #include "nscd/kernels.hpp"
@@ -1089,6 +1090,13 @@ std::string Distributed::describe() const
   return os.str();
 }
 
+bool Distributed::reproducible() const
+{
+  const Impl &I = *impl_;
+  const bool timed = I.orb && I.size > 1 && opt_.lb_threshold >= 0 && opt_.lb_interval > 0 && !opt_.lb_by_contacts;
+  return !timed;
+}
+
 PetscErrorCode Distributed::gather_ids(const Simulation &sim, std::vector<PetscInt> *ids) const
 {
   PetscFunctionBeginUser;
@@ -1116,15 +1124,15 @@ PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o)
   PetscCall(PetscStrncpy(type, o->type.c_str(), sizeof(type)));
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Domain decomposition options", "Distributed");
   PetscCall(PetscOptionsFList("-cd_partition_type", "Partitioner", "DistributedSetup", list, type, type, sizeof(type), &set));
-  PetscCall(PetscOptionsReal("-cd_boundary_width", "Boundary width over r_max (thesis Eq. 9.4: 2.2)", "DistributedSetup", o->width_factor, &o->width_factor, &set));
-  PetscCall(PetscOptionsReal("-cd_lb_threshold", "ORB load balancing threshold sigma_T* (Eq. 9.5; < 0: off)", "DistributedSetup", o->lb_threshold, &o->lb_threshold, &set));
-  PetscCall(PetscOptionsReal("-cd_lb_relax", "Fraction of the way to the balanced cut moved per balance (1: thesis)", "DistributedSetup", o->lb_relax, &o->lb_relax, &set));
-  PetscCall(PetscOptionsReal("-cd_boundary_omega", "Relaxation of the cross-rank contacts after every sweep (1: thesis)", "DistributedSetup", o->boundary_omega, &o->boundary_omega, &set));
+  PetscCall(NscdOptionsReal("-cd_boundary_width", "Boundary width over r_max (thesis Eq. 9.4: 2.2)", "DistributedSetup", o->width_factor, &o->width_factor, &set));
+  PetscCall(NscdOptionsReal("-cd_lb_threshold", "ORB load balancing threshold sigma_T* (Eq. 9.5; < 0: off). On measured times (the default) runs on several ranks are not bitwise reproducible; -cd_lb_by_contacts or < 0 makes them so", "DistributedSetup", o->lb_threshold, &o->lb_threshold, &set));
+  PetscCall(NscdOptionsReal("-cd_lb_relax", "Fraction of the way to the balanced cut moved per balance (1: thesis)", "DistributedSetup", o->lb_relax, &o->lb_relax, &set));
+  PetscCall(NscdOptionsReal("-cd_boundary_omega", "Relaxation of the cross-rank contacts after every sweep (1: thesis)", "DistributedSetup", o->boundary_omega, &o->boundary_omega, &set));
   PetscCall(PetscOptionsBool("-cd_lb_by_contacts", "Balance the owned contact count instead of the measured time", "DistributedSetup", o->lb_by_contacts, &o->lb_by_contacts, &set));
-  PetscCall(PetscOptionsInt("-cd_lb_interval", "Steps between load-balance tests", "DistributedSetup", o->lb_interval, &o->lb_interval, &set));
-  PetscCall(PetscOptionsReal("-cd_repartition_imbalance", "Graph types: repartition when max/mean owned contacts exceeds this", "DistributedSetup", o->repartition_imbalance, &o->repartition_imbalance, &set));
-  PetscCall(PetscOptionsReal("-cd_repartition_drift", "Graph types: repartition when p grew by this fraction since the last partition", "DistributedSetup", o->repartition_drift, &o->repartition_drift, &set));
-  PetscCall(PetscOptionsInt("-cd_repartition_interval", "Graph types: steps between repartition tests (0: never)", "DistributedSetup", o->repartition_interval, &o->repartition_interval, &set));
+  PetscCall(NscdOptionsInt("-cd_lb_interval", "Steps between load-balance tests", "DistributedSetup", o->lb_interval, &o->lb_interval, &set));
+  PetscCall(NscdOptionsReal("-cd_repartition_imbalance", "Graph types: repartition when max/mean owned contacts exceeds this", "DistributedSetup", o->repartition_imbalance, &o->repartition_imbalance, &set));
+  PetscCall(NscdOptionsReal("-cd_repartition_drift", "Graph types: repartition when p grew by this fraction since the last partition", "DistributedSetup", o->repartition_drift, &o->repartition_drift, &set));
+  PetscCall(NscdOptionsInt("-cd_repartition_interval", "Graph types: steps between repartition tests (0: never)", "DistributedSetup", o->repartition_interval, &o->repartition_interval, &set));
   PetscCall(PetscOptionsBool("-cd_strips_by_count", "Strips with equal particle counts instead of equal areas", "DistributedSetup", o->strips_by_count, &o->strips_by_count, &set));
   PetscCall(PetscOptionsBool("-cd_contact_position_strict", "orb/strips: contacts strictly by position, even to a rank owning neither body (thesis 9.4.1)", "DistributedSetup", o->strict_position, &o->strict_position, &set));
   PetscOptionsEnd();

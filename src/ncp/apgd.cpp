@@ -234,7 +234,7 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
     // Rows hold x_k, bodies v(x_k).
     const double t0 = MPI_Wtime();
     const bool check = k > 0 && (k % o.check_interval == 0 || k >= o.max_sweeps);
-    double l[3] = {0, 0, 0}, g[3] = {0, 0, 0};
+    double l[4] = {0, 0, 0, 0}, g[4] = {0, 0, 0, 0};
     for (PetscInt m = 0; m < n; ++m) {
       double un, ut;
       R.velocity(m, un, ut);
@@ -245,11 +245,12 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
         l[0] += natural_residual2_2d(R.mu(m), c.rn, c.rt, un, ut);
         l[1] += c.rn * c.rn + c.rt * c.rt;
         l[2] += un * un + ut * ut;
+        l[3] += std::min(c.rn, un) * std::min(c.rn, un);
       }
     }
     const double t1 = MPI_Wtime();
     st->time_sweeps += t1 - t0;
-    if (check) PetscCallMPI(MPI_Allreduce(l, g, 3, MPI_DOUBLE, MPI_SUM, P.comm));
+    if (check) PetscCallMPI(MPI_Allreduce(l, g, 4, MPI_DOUBLE, MPI_SUM, P.comm));
     const bool refresh_s = !s_frozen.empty() && k % s_every == 0;
     if (refresh_s)
       for (PetscInt m = 0; m < n; ++m) s_frozen[m] = R.mu(m) * std::abs(ux[2 * m + 1]);
@@ -267,7 +268,8 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
     }
     bool converged = false, diverged = false;
     if (check) {
-      const double F = std::sqrt(g[0]);
+      // The stopping value covers Signorini too (SolveStats::error_signorini).
+      const double F = std::max(std::sqrt(g[0]), std::sqrt(g[3]));
       err = qn > 0 ? F / qn : F;
       if (!std::isfinite(err)) diverged = true;
       else {

@@ -2,6 +2,7 @@
 // anisotropic mass of 5.1), Delassus diagonal, gap term, q norm, warm start.
 #include "nscd/kernels.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace nscd {
@@ -185,10 +186,10 @@ void NcpProblem::store_velocities(Scene &s) const
     if (s.walls[k].free()) s.walls[k].v_normal = wall[k].vn;
 }
 
-PetscErrorCode NcpProblem::residual(double *F2, double *R2, double *u2) const
+PetscErrorCode NcpProblem::residual(double *F2, double *R2, double *u2, double *S2) const
 {
   PetscFunctionBeginUser;
-  double loc[3] = {0, 0, 0};
+  double loc[4] = {0, 0, 0, 0};
   const ContactList &pp = c->pp;
   for (PetscInt k = 0; k < pp.n_owned; ++k) {
     const ContactRow &row = pp.row[k];
@@ -199,6 +200,7 @@ PetscErrorCode NcpProblem::residual(double *F2, double *R2, double *u2) const
     loc[0] += natural_residual2_2d(mu, row.rn, row.rt, un, ut);
     loc[1] += row.rn * row.rn + row.rt * row.rt;
     loc[2] += un * un + ut * ut;
+    loc[3] += std::min(row.rn, un) * std::min(row.rn, un);
   }
   const ContactList &pw = c->pw;
   for (PetscInt k = 0; k < pw.n_owned; ++k) {
@@ -210,10 +212,12 @@ PetscErrorCode NcpProblem::residual(double *F2, double *R2, double *u2) const
     loc[0] += natural_residual2_2d(mu, row.rn, row.rt, un, ut);
     loc[1] += row.rn * row.rn + row.rt * row.rt;
     loc[2] += un * un + ut * ut;
+    loc[3] += std::min(row.rn, un) * std::min(row.rn, un);
   }
-  double glob[3];
-  PetscCallMPI(MPI_Allreduce(loc, glob, 3, MPI_DOUBLE, MPI_SUM, comm));
+  double glob[4];
+  PetscCallMPI(MPI_Allreduce(loc, glob, 4, MPI_DOUBLE, MPI_SUM, comm));
   *F2 = glob[0]; *R2 = glob[1]; *u2 = glob[2];
+  if (S2) *S2 = glob[3];
   PetscFunctionReturn(0);
 }
 

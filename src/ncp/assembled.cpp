@@ -1,4 +1,5 @@
 // The assembled local problem and its solvers (assembled.hpp).
+#include "nscd/options.hpp"
 #include "nscd/assembled.hpp"
 
 #include <metis.h>
@@ -449,18 +450,26 @@ PetscErrorCode assembled_compute_u(const AssembledProblem &P, Vec r, Vec u)
 }
 
 namespace {
-// Local sums {F^2, q^2, r^2, u^2} -> NcpError.
-PetscErrorCode finish_error(MPI_Comm comm, const double loc[4], NcpError *e)
+// min(r_n, u_n)^2 of one contact (Signorini's complementarity, NcpError::signorini).
+inline double signorini2(const double *r, const double *u)
 {
-  double g[4];
+  const double m = std::min(r[0], u[0]);
+  return m * m;
+}
+
+// Local sums {F^2, q^2, r^2, u^2, min(r_n, u_n)^2} -> NcpError.
+PetscErrorCode finish_error(MPI_Comm comm, const double loc[5], NcpError *e)
+{
+  double g[5];
   PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Allreduce(loc, g, 4, MPI_DOUBLE, MPI_SUM, comm));
+  PetscCallMPI(MPI_Allreduce(loc, g, 5, MPI_DOUBLE, MPI_SUM, comm));
   e->norm_F = std::sqrt(g[0]); e->norm_q = std::sqrt(g[1]);
   e->norm_r = std::sqrt(g[2]); e->norm_u = std::sqrt(g[3]);
   const double dq = e->norm_q > 0 ? e->norm_q : 1.0;
   const double ds = std::max({e->norm_q, e->norm_r, e->norm_u});
   e->error = e->norm_F / dq;
   e->error_siconos = e->norm_F / (ds > 0 ? ds : 1.0);
+  e->signorini = std::sqrt(g[4]) / dq;
   PetscFunctionReturn(0);
 }
 } // namespace
@@ -477,9 +486,10 @@ PetscErrorCode assembled_error(const AssembledProblem &P, Vec r, NcpError *e)
   PetscCall(VecGetArrayRead(P.q, &qa));
   PetscCall(VecGetArrayRead(P.mu, &ma));
   const PetscInt d = P.dim, nb = P.n_owned();
-  double loc[4] = {0, 0, 0, 0};
+  double loc[5] = {0, 0, 0, 0, 0};
   for (PetscInt c = 0; c < nb; ++c) {
     loc[0] += residual2(d, ma[c], ra + c * d, ua + c * d);
+    loc[4] += signorini2(ra + c * d, ua + c * d);
     for (PetscInt a = 0; a < d; ++a) {
       loc[1] += qa[c * d + a] * qa[c * d + a];
       loc[2] += ra[c * d + a] * ra[c * d + a];
@@ -658,17 +668,20 @@ struct LocalOp {
     }
   }
   // Local sums for the error of (r, u).
-  void error_sums(const double *r, const double *u, double loc[4]) const
+  void error_sums(const double *r, const double *u, double loc[5]) const
   {
-    loc[0] = loc[1] = loc[2] = loc[3] = 0;
-    for (PetscInt c = 0; c < nb; ++c) loc[0] += residual2(d, mu[c], r + c * d, u + c * d);
+    loc[0] = loc[1] = loc[2] = loc[3] = loc[4] = 0;
+    for (PetscInt c = 0; c < nb; ++c) {
+      loc[0] += residual2(d, mu[c], r + c * d, u + c * d);
+      loc[4] += signorini2(r + c * d, u + c * d);
+    }
     for (PetscInt k = 0; k < nown; ++k) {
       loc[1] += q[k] * q[k]; loc[2] += r[k] * r[k]; loc[3] += u[k] * u[k];
     }
   }
   PetscErrorCode error(const double *r, const double *u, NcpError *e) const
   {
-    double loc[4];
+    double loc[5];
     PetscFunctionBeginUser;
     error_sums(r, u, loc);
     PetscCall(finish_error(comm, loc, e));
@@ -1019,7 +1032,7 @@ PetscErrorCode solve_splitting(const AssembledProblem &P, const AssembledSolveSe
       op.apply(I.x.a.data(), I.uu.data());
       NcpError e;
       PetscCall(op.error(I.x.a.data(), I.uu.data(), &e));
-      I.err = e.error;
+      I.err = e.stop_value();
       if (I.last_accelerated && !(I.err <= 10 * I.best_err)) {
         std::copy(I.aa.g_prev.begin(), I.aa.g_prev.end(), I.x.a.begin());
         PetscCall(op.exchange(I.x));
@@ -1216,13 +1229,13 @@ PetscErrorCode solve_apgd(const AssembledProblem &P, const AssembledSolveSetting
     op.apply(x.a.data(), ux.data());
     NcpError e;
     PetscCall(op.error(x.a.data(), ux.data(), &e));
-    if (e.error < best_err) {
-      best_err = e.error;
+    if (e.stop_value() < best_err) {
+      best_err = e.stop_value();
       std::copy(x.a.begin(), x.a.begin() + n, best_r.begin());
       std::copy(ux.begin(), ux.end(), best_u.begin());
     }
     bool done = false;
-    PetscCall(stop.check(k, e.error, &done, &res->status));
+    PetscCall(stop.check(k, e.stop_value(), &done, &res->status));
     res->sweeps = k;
     if (done) break;
     PetscCall(PetscLogEventBegin(ev_sweep, 0, 0, 0, 0));
@@ -1503,22 +1516,22 @@ PetscErrorCode assembled_settings_from_options(MPI_Comm comm, AssembledSolveSett
   PetscOptionsBegin(comm, "cd_", "Assembled contact problem solver (nscd)", "NCP");
   PetscCall(PetscOptionsFList("-solver_type", "Solver: nlgs, jacobi, apgd, vi (frictionless reference)",
                               "assembled_solve", solver_list, type, type, sizeof(type), nullptr));
-  PetscCall(PetscOptionsReal("-tol", "Stop when ||F||/||q|| <= tol (natural map)", "assembled_solve", tol, &tol,
+  PetscCall(NscdOptionsReal("-tol", "Stop when ||F||/||q|| <= tol (natural map)", "assembled_solve", tol, &tol,
                              nullptr));
-  PetscCall(PetscOptionsInt("-max_sweeps", "Maximum number of sweeps (iterations)", "assembled_solve",
+  PetscCall(NscdOptionsInt("-max_sweeps", "Maximum number of sweeps (iterations)", "assembled_solve",
                             s->max_sweeps, &s->max_sweeps, nullptr));
-  PetscCall(PetscOptionsReal("-omega", "Relaxation (<= 0: solver default, nlgs 1, jacobi min(1, 1.5/lambda_max(D^-1 W)) halved on growth)", "assembled_solve",
+  PetscCall(NscdOptionsReal("-omega", "Relaxation (<= 0: solver default, nlgs 1, jacobi min(1, 1.5/lambda_max(D^-1 W)) halved on growth)", "assembled_solve",
                              omega, &omega, nullptr));
-  PetscCall(PetscOptionsReal("-nlgs_boundary_omega",
+  PetscCall(NscdOptionsReal("-nlgs_boundary_omega",
                              "nlgs: relaxation of the contacts coupled to another rank (<= 0: automatic, from omega, halved on growth)",
                              "assembled_solve", bomega, &bomega, nullptr));
-  PetscCall(PetscOptionsInt("-apgd_power_its", "Power iterations for L = lambda_max(W) (apgd)", "assembled_solve",
+  PetscCall(NscdOptionsInt("-apgd_power_its", "Power iterations for L = lambda_max(W) (apgd)", "assembled_solve",
                             s->power_its, &s->power_its, nullptr));
-  PetscCall(PetscOptionsInt("-apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)",
+  PetscCall(NscdOptionsInt("-apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)",
                             "assembled_solve", s->s_every, &s->s_every, nullptr));
-  PetscCall(PetscOptionsInt("-anderson", "nlgs, jacobi: Anderson acceleration over the last m sweeps (0: plain sweeps)",
+  PetscCall(NscdOptionsInt("-anderson", "nlgs, jacobi: Anderson acceleration over the last m sweeps (0: plain sweeps)",
                             "assembled_solve", s->anderson, &s->anderson, nullptr));
-  PetscCall(PetscOptionsReal("-divergence_factor", "Error growth over its minimum that counts as divergence",
+  PetscCall(NscdOptionsReal("-divergence_factor", "Error growth over its minimum that counts as divergence",
                              "assembled_solve", divf, &divf, nullptr));
   PetscCall(PetscOptionsBool("-monitor", "Print the error after every sweep", "assembled_solve", s->monitor,
                              &s->monitor, nullptr));
@@ -1534,7 +1547,8 @@ PetscErrorCode assembled_settings_from_options(MPI_Comm comm, AssembledSolveSett
     PetscCheck(found, comm, PETSC_ERR_ARG_UNKNOWN_TYPE,
                "Unknown solver type -cd_solver_type %s (nlgs, jacobi, apgd, vi; see -help)", type);
   }
-  PetscCheck(tol > 0, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must be positive", (double)tol);
+  // ||F(0)||/||q|| <= 1 for the natural map: a tolerance of 1 or more accepts r = 0.
+  PetscCheck(tol > 0 && tol < 1, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must lie in (0, 1): the error ||F||/||q|| of r = 0 is at most 1", (double)tol);
   PetscCheck(s->max_sweeps >= 0, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_max_sweeps must be >= 0");
   PetscCheck(omega < 2 && bomega < 2, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_omega and -cd_nlgs_boundary_omega must be < 2");
   PetscCheck(divf > 1, comm, PETSC_ERR_ARG_OUTOFRANGE, "-cd_divergence_factor must be > 1");
@@ -1562,8 +1576,10 @@ PetscErrorCode assembled_solve(const AssembledProblem &P, const AssembledSolveSe
   PetscCall(PetscLogEventEnd(ev_solve, 0, 0, 0, 0));
   PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &dt, 1, MPI_DOUBLE, MPI_MAX, P.comm));
   res->time = dt;
-  // The reported error is always recomputed from W, q, mu (MatMult), not the solver's own.
+  // The reported error is always recomputed from W, q, mu (MatMult), not the solver's own;
+  // a result that violates Signorini is never "converged", whatever its natural-map error.
   PetscCall(assembled_error(P, r, &res->err));
+  if (res->status == "converged" && !(res->err.signorini <= s.tol)) res->status = "max_sweeps";
   PetscFunctionReturn(0);
 }
 

@@ -12,6 +12,7 @@
 //        (src/ncp/vi.cpp; a reference: friction is rejected; Newton iterations as sweeps).
 // The sweep solvers share the single-contact solve, the convergence tests (natural-map
 // error, thesis criteria I and II) and the divergence detection of the driver loop below.
+#include "nscd/options.hpp"
 #include "nscd/kernels.hpp"
 
 #include <petsctime.h>
@@ -302,11 +303,12 @@ PetscErrorCode sync_walls(NcpProblem &P)
 PetscErrorCode final_error(NcpProblem &P, SolveStats *st)
 {
   PetscFunctionBeginUser;
-  double F2, R2, u2;
-  PetscCall(P.residual(&F2, &R2, &u2));
+  double F2, R2, u2, S2;
+  PetscCall(P.residual(&F2, &R2, &u2, &S2));
   const double qn = std::sqrt(P.q_norm2);
   const double F = std::sqrt(F2);
   st->error = qn > 0 ? F / qn : F;
+  st->error_signorini = qn > 0 ? std::sqrt(S2) / qn : std::sqrt(S2);
   const double den = std::max({qn, std::sqrt(R2), std::sqrt(u2)});
   st->error_siconos = den > 0 ? F / den : F;
   PetscFunctionReturn(0);
@@ -459,7 +461,7 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
       if (!std::isfinite(st->error)) diverged = true;
       err_min = std::min(err_min, st->error);
       if (st->error > o.divergence_factor * std::max(err_min, 1e-300) && it > 10 * o.check_interval) diverged = true;
-      converged = st->error <= o.tol;
+      converged = st->error <= o.tol && st->error_signorini <= o.tol;
     }
     st->time_exchange += MPI_Wtime() - t1;
     if (o.monitor) {
@@ -555,20 +557,20 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCall(PetscOptionsEnum("-cd_nlgs_order", "Contact order in a sweep", "NcpSolve", orders, ord, &ord, &set));
   PetscCall(PetscOptionsEnum("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolve", kernels, kern, &kern, &set));
   PetscCall(PetscOptionsEnum("-cd_convergence", "Stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolve", convs, conv, &conv, &set));
-  PetscCall(PetscOptionsReal("-cd_omega", "Relaxation factor", "NcpSolve", o->omega, &o->omega, &set));
-  PetscCall(PetscOptionsReal("-cd_tol", "Tolerance on the natural-map error ||F||/||q||", "NcpSolve", o->tol, &o->tol, &set));
-  PetscCall(PetscOptionsReal("-cd_alpha", "Threshold of the thesis criteria I and II", "NcpSolve", o->alpha, &o->alpha, &set));
-  PetscCall(PetscOptionsInt("-cd_max_sweeps", "Sweep cap per solve", "NcpSolve", o->max_sweeps, &o->max_sweeps, &set));
-  PetscCall(PetscOptionsInt("-cd_min_sweeps", "Minimum sweeps per solve", "NcpSolve", o->min_sweeps, &o->min_sweeps, &set));
-  PetscCall(PetscOptionsInt("-cd_check_interval", "Sweeps between natural-map error checks", "NcpSolve", o->check_interval, &o->check_interval, &set));
-  PetscCall(PetscOptionsInt("-cd_block_size", "Contacts per block (order blocked)", "NcpSolve", o->block_size, &o->block_size, &set));
-  PetscCall(PetscOptionsReal("-cd_parallel_fraction", "Share of contacts updated from old values (solver mixed)", "NcpSolve", o->parallel_fraction, &o->parallel_fraction, &set));
+  PetscCall(NscdOptionsReal("-cd_omega", "Relaxation factor", "NcpSolve", o->omega, &o->omega, &set));
+  PetscCall(NscdOptionsReal("-cd_tol", "Tolerance on the natural-map error ||F||/||q||", "NcpSolve", o->tol, &o->tol, &set));
+  PetscCall(NscdOptionsReal("-cd_alpha", "Threshold of the thesis criteria I and II", "NcpSolve", o->alpha, &o->alpha, &set));
+  PetscCall(NscdOptionsInt("-cd_max_sweeps", "Sweep cap per solve", "NcpSolve", o->max_sweeps, &o->max_sweeps, &set));
+  PetscCall(NscdOptionsInt("-cd_min_sweeps", "Minimum sweeps per solve", "NcpSolve", o->min_sweeps, &o->min_sweeps, &set));
+  PetscCall(NscdOptionsInt("-cd_check_interval", "Sweeps between natural-map error checks", "NcpSolve", o->check_interval, &o->check_interval, &set));
+  PetscCall(NscdOptionsInt("-cd_block_size", "Contacts per block (order blocked)", "NcpSolve", o->block_size, &o->block_size, &set));
+  PetscCall(NscdOptionsReal("-cd_parallel_fraction", "Share of contacts updated from old values (solver mixed)", "NcpSolve", o->parallel_fraction, &o->parallel_fraction, &set));
   PetscCall(PetscOptionsEnum("-cd_mixed_phase", "When the mixed update solves its parallel contacts: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolve", phases, phase, &phase, &set));
   PetscCall(PetscOptionsBool("-cd_mixed_redraw", "Draw the mixed update's parallel set anew every sweep (default: once per solve)", "NcpSolve", o->mixed_redraw, &o->mixed_redraw, &set));
-  PetscCall(PetscOptionsReal("-cd_divergence_factor", "Error growth over its minimum that counts as divergence", "NcpSolve", o->divergence_factor, &o->divergence_factor, &set));
-  PetscCall(PetscOptionsInt("-cd_solver_seed", "Seed of the random sweep order", "NcpSolve", seed, &seed, &set));
-  PetscCall(PetscOptionsInt("-cd_apgd_power_its", "apgd: power iterations for lambda_max(W)", "NcpSolve", o->apgd_power_its, &o->apgd_power_its, &set));
-  PetscCall(PetscOptionsInt("-cd_apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)", "NcpSolve", o->apgd_s_every, &o->apgd_s_every, &set));
+  PetscCall(NscdOptionsReal("-cd_divergence_factor", "Error growth over its minimum that counts as divergence", "NcpSolve", o->divergence_factor, &o->divergence_factor, &set));
+  PetscCall(NscdOptionsInt("-cd_solver_seed", "Seed of the random sweep order", "NcpSolve", seed, &seed, &set));
+  PetscCall(NscdOptionsInt("-cd_apgd_power_its", "apgd: power iterations for lambda_max(W)", "NcpSolve", o->apgd_power_its, &o->apgd_power_its, &set));
+  PetscCall(NscdOptionsInt("-cd_apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)", "NcpSolve", o->apgd_s_every, &o->apgd_s_every, &set));
   PetscCall(PetscOptionsBool("-cd_monitor", "Print the convergence of every solve", "NcpSolve", o->monitor, &o->monitor, &set));
   PetscOptionsEnd();
   o->type = type;
@@ -583,7 +585,8 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   o->kernel = (SweepKernel)kern;
   o->seed = (std::uint64_t)seed;
   PetscCheck(o->omega > 0 && o->omega < 2, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_omega %g must lie in (0, 2)", o->omega);
-  PetscCheck(o->tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must be positive", o->tol);
+  // ||F(0)||/||q|| <= 1 for the natural map: a tolerance of 1 or more accepts r = 0.
+  PetscCheck(o->tol > 0 && o->tol < 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must lie in (0, 1): the error ||F||/||q|| of r = 0 is at most 1", o->tol);
   PetscCheck(o->alpha > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_alpha %g must be positive", o->alpha);
   PetscCheck(o->max_sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_max_sweeps %" PetscInt_FMT " must be >= 1", o->max_sweeps);
   PetscCheck(o->check_interval >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_check_interval must be >= 1");

@@ -1,9 +1,13 @@
 // Scene builders and the scene registry (scenes.hpp).
+#include "nscd/options.hpp"
 #include "nscd/scenes.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <sys/resource.h>
+#include <unistd.h>
 #include <random>
 
 namespace nscd {
@@ -230,28 +234,28 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   PetscCall(PetscStrncpy(name, sp->name.c_str(), sizeof(name)));
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Scene options", "Scene");
   PetscCall(PetscOptionsFList("-cd_scene", "Scene", "SceneBuild", SceneList, name, name, sizeof(name), &set));
-  PetscCall(PetscOptionsInt("-cd_n", "Number of disks (chain length, lattice ~n, packings)", "SceneBuild", sp->n, &sp->n, &set));
-  PetscCall(PetscOptionsReal("-cd_dt", "Time step", "SceneBuild", sp->dt, &sp->dt, &set));
-  PetscCall(PetscOptionsReal("-cd_mu", "Particle-particle friction mu_P", "SceneBuild", sp->mu, &sp->mu, &set));
-  PetscCall(PetscOptionsReal("-cd_mu_wall", "Particle-wall friction mu_W (given with -cd_load: replaces the file's wall mu)", "SceneBuild", sp->mu_wall, &sp->mu_wall, &set));
+  PetscCall(NscdOptionsInt("-cd_n", "Number of disks (chain length, lattice ~n, packings)", "SceneBuild", sp->n, &sp->n, &set));
+  PetscCall(NscdOptionsReal("-cd_dt", "Time step", "SceneBuild", sp->dt, &sp->dt, &set));
+  PetscCall(NscdOptionsReal("-cd_mu", "Particle-particle friction mu_P", "SceneBuild", sp->mu, &sp->mu, &set));
+  PetscCall(NscdOptionsReal("-cd_mu_wall", "Particle-wall friction mu_W (given with -cd_load: replaces the file's wall mu)", "SceneBuild", sp->mu_wall, &sp->mu_wall, &set));
   if (set) sp->mu_wall_set = true;
-  PetscCall(PetscOptionsReal("-cd_mu_roll", "Rolling friction mu_r (length; 0 = off)", "SceneBuild", sp->mu_roll, &sp->mu_roll, &set));
-  PetscCall(PetscOptionsReal("-cd_pressure", "Confining pressure P", "SceneBuild", sp->pressure, &sp->pressure, &set));
-  PetscCall(PetscOptionsReal("-cd_velocity", "Wall velocity V (shear: walls at -V and +V)", "SceneBuild", sp->velocity, &sp->velocity, &set));
-  PetscCall(PetscOptionsReal("-cd_force", "Force F (chain plate, lattice outer disks)", "SceneBuild", sp->force, &sp->force, &set));
-  PetscCall(PetscOptionsReal("-cd_aspect", "Lx/Ly of packings", "SceneBuild", sp->aspect, &sp->aspect, &set));
-  PetscCall(PetscOptionsReal("-cd_dmin", "Smallest diameter over the largest (polydispersity)", "SceneBuild", sp->dmin, &sp->dmin, &set));
-  PetscCall(PetscOptionsReal("-cd_wall_mass", "Mass of the free walls (0: one layer of disks; given with -cd_load: replaces the file's)", "SceneBuild", sp->wall_mass, &sp->wall_mass, &set));
+  PetscCall(NscdOptionsReal("-cd_mu_roll", "Rolling friction mu_r (length; 0 = off)", "SceneBuild", sp->mu_roll, &sp->mu_roll, &set));
+  PetscCall(NscdOptionsReal("-cd_pressure", "Confining pressure P", "SceneBuild", sp->pressure, &sp->pressure, &set));
+  PetscCall(NscdOptionsReal("-cd_velocity", "Wall velocity V (shear: walls at -V and +V)", "SceneBuild", sp->velocity, &sp->velocity, &set));
+  PetscCall(NscdOptionsReal("-cd_force", "Force F (chain plate, lattice outer disks)", "SceneBuild", sp->force, &sp->force, &set));
+  PetscCall(NscdOptionsReal("-cd_aspect", "Lx/Ly of packings", "SceneBuild", sp->aspect, &sp->aspect, &set));
+  PetscCall(NscdOptionsReal("-cd_dmin", "Smallest diameter over the largest (polydispersity)", "SceneBuild", sp->dmin, &sp->dmin, &set));
+  PetscCall(NscdOptionsReal("-cd_wall_mass", "Mass of the free walls (0: one layer of disks; given with -cd_load: replaces the file's)", "SceneBuild", sp->wall_mass, &sp->wall_mass, &set));
   if (set) sp->wall_mass_set = true;
-  PetscCall(PetscOptionsReal("-cd_gravity", "Gravity (piston)", "SceneBuild", sp->gravity, &sp->gravity, &set));
-  PetscCall(PetscOptionsReal("-cd_mass_ratio", "Density of the heavy disks over the others (stress tests; 1 = all equal)", "SceneBuild", sp->mass_ratio, &sp->mass_ratio, &set));
-  PetscCall(PetscOptionsReal("-cd_heavy_fraction", "Share of heavy disks when -cd_mass_ratio != 1 (chosen by a hash of seed and id)", "SceneBuild", sp->heavy_fraction, &sp->heavy_fraction, &set));
-  PetscCall(PetscOptionsInt("-cd_seed", "Seed of the scene's random numbers", "SceneBuild", seed, &seed, &set));
-  PetscCall(PetscOptionsInt("-cd_prep_steps", "Cap on compression steps when preparing packings", "SceneBuild", sp->prep_steps, &sp->prep_steps, &set));
-  PetscCall(PetscOptionsReal("-cd_prep_tol", "Kinetic energy per disk that ends the compression", "SceneBuild", sp->prep_tol, &sp->prep_tol, &set));
-  PetscCall(PetscOptionsReal("-cd_prep_solver_tol", "Natural-map tolerance of the solves during preparation", "SceneBuild", sp->prep_solver_tol, &sp->prep_solver_tol, &set));
-  PetscCall(PetscOptionsReal("-cd_prep_mu", "Friction during preparation (0: frictionless, denser, slower to settle)", "SceneBuild", sp->prep_mu, &sp->prep_mu, &set));
-  PetscCall(PetscOptionsInt("-cd_prep_sweeps", "Sweep cap during preparation", "SceneBuild", sp->prep_sweeps, &sp->prep_sweeps, &set));
+  PetscCall(NscdOptionsReal("-cd_gravity", "Gravity (piston)", "SceneBuild", sp->gravity, &sp->gravity, &set));
+  PetscCall(NscdOptionsReal("-cd_mass_ratio", "Density of the heavy disks over the others (stress tests; 1 = all equal)", "SceneBuild", sp->mass_ratio, &sp->mass_ratio, &set));
+  PetscCall(NscdOptionsReal("-cd_heavy_fraction", "Share of heavy disks when -cd_mass_ratio != 1 (chosen by a hash of seed and id)", "SceneBuild", sp->heavy_fraction, &sp->heavy_fraction, &set));
+  PetscCall(NscdOptionsInt("-cd_seed", "Seed of the scene's random numbers", "SceneBuild", seed, &seed, &set));
+  PetscCall(NscdOptionsInt("-cd_prep_steps", "Cap on compression steps when preparing packings", "SceneBuild", sp->prep_steps, &sp->prep_steps, &set));
+  PetscCall(NscdOptionsReal("-cd_prep_tol", "Kinetic energy per disk that ends the compression", "SceneBuild", sp->prep_tol, &sp->prep_tol, &set));
+  PetscCall(NscdOptionsReal("-cd_prep_solver_tol", "Natural-map tolerance of the solves during preparation", "SceneBuild", sp->prep_solver_tol, &sp->prep_solver_tol, &set));
+  PetscCall(NscdOptionsReal("-cd_prep_mu", "Friction during preparation (0: frictionless, denser, slower to settle)", "SceneBuild", sp->prep_mu, &sp->prep_mu, &set));
+  PetscCall(NscdOptionsInt("-cd_prep_sweeps", "Sweep cap during preparation", "SceneBuild", sp->prep_sweeps, &sp->prep_sweeps, &set));
   PetscCall(PetscOptionsBool("-cd_prep_monitor", "Print the compression", "SceneBuild", sp->prep_monitor, &sp->prep_monitor, &set));
   PetscOptionsEnd();
   sp->name = name;
@@ -328,6 +332,67 @@ PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::strin
   PetscFunctionReturn(0);
 }
 
+namespace {
+
+// Bytes this process may still allocate: the least of the address-space and data limits
+// (ulimit -v, -d) minus what it maps already, and the node's available memory and swap
+// shared by the ranks on the node. Infinity when nothing can be read.
+double allocatable_bytes(MPI_Comm comm)
+{
+  double avail = INFINITY;
+  long page = sysconf(_SC_PAGESIZE);
+  double mapped = 0;
+  if (std::FILE *f = std::fopen("/proc/self/statm", "r")) {
+    unsigned long vm = 0;
+    if (std::fscanf(f, "%lu", &vm) == 1) mapped = (double)vm * page;
+    std::fclose(f);
+  }
+  for (int res : {RLIMIT_AS, RLIMIT_DATA}) {
+    struct rlimit rl;
+    if (getrlimit(res, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY) avail = std::min(avail, (double)rl.rlim_cur - mapped);
+  }
+  if (std::FILE *f = std::fopen("/proc/meminfo", "r")) {
+    char key[64];
+    unsigned long kb = 0;
+    double mem = -1, swap = 0;
+    while (std::fscanf(f, "%63s %lu kB", key, &kb) == 2) {
+      if (!std::strcmp(key, "MemAvailable:")) mem = 1024.0 * kb;
+      if (!std::strcmp(key, "SwapFree:")) swap = 1024.0 * kb;
+    }
+    std::fclose(f);
+    if (mem >= 0) {
+      MPI_Comm node;
+      int local = 1;
+      if (MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) == MPI_SUCCESS) {
+        MPI_Comm_size(node, &local);
+        MPI_Comm_free(&node);
+      }
+      avail = std::min(avail, (mem + swap) / local);
+    }
+  }
+  return avail;
+}
+
+// Every rank builds the whole scene before the decomposition keeps its share: refuse a
+// scene that cannot fit before building it. kBytesPerDisk is below the peak RSS per disk
+// of the leanest scene (chain, 10^6 disks: 560 B), so the check never refuses a scene
+// that would fit; an allocation that fails later still ends with a clear message (RunApp).
+PetscErrorCode check_memory(const SceneParams &sp)
+{
+  constexpr double kBytesPerDisk = 512;
+  PetscFunctionBeginUser;
+  const double need = kBytesPerDisk * (double)sp.n;
+  double avail = allocatable_bytes(PETSC_COMM_WORLD);
+  PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &avail, 1, MPI_DOUBLE, MPI_MIN, PETSC_COMM_WORLD));
+  const double GiB = 1024.0 * 1024.0 * 1024.0;
+  PetscCheck(need <= avail, PETSC_COMM_WORLD, PETSC_ERR_MEM,
+             "cannot allocate %.3g GiB for scene %s with %" PetscInt_FMT " disks (at least %.0f bytes per disk on every rank), more than the %.3g GiB this process may allocate (memory limit, available memory per rank)",
+             need / GiB, sp.name.c_str(), sp.n, kBytesPerDisk, avail / GiB);
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
 PetscErrorCode SceneBuild(const SceneParams &sp, Scene *s)
 {
   SceneBuilder fn = nullptr;
@@ -347,6 +412,7 @@ PetscErrorCode SceneBuild(const SceneParams &sp, Scene *s)
   PetscCheck(sp.wall_mass >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_wall_mass %g must be >= 0", sp.wall_mass);
   PetscCheck(sp.mass_ratio > 0 && std::isfinite(sp.mass_ratio), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_mass_ratio %g must be positive", sp.mass_ratio);
   PetscCheck(sp.heavy_fraction >= 0 && sp.heavy_fraction <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_heavy_fraction %g must lie in [0, 1]", sp.heavy_fraction);
+  PetscCall(check_memory(sp));
   *s = Scene();
   s->name = sp.name;
   s->dt = sp.dt;

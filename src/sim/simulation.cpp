@@ -44,10 +44,21 @@ PetscErrorCode Simulation::detect_and_assemble()
   if (!ev_) PetscCall(setup());
   double t0 = MPI_Wtime();
   PetscCall(PetscLogEventBegin(ev_->detect, 0, 0, 0, 0));
-  double vloc = max_speed(scene), vmax = 0;
-  PetscCallMPI(MPI_Allreduce(&vloc, &vmax, 1, MPI_DOUBLE, MPI_MAX, comm));
+  double loc[2] = {max_speed(scene), scene.p.max_radius()}, glob[2];
+  PetscCallMPI(MPI_Allreduce(loc, glob, 2, MPI_DOUBLE, MPI_MAX, comm));
+  const double vmax = glob[0];
   const double range = 2 * vmax * scene.dt + detect_opts.margin;
   const double cell = std::max(2 * scene.p.max_radius() + range, detect_opts.min_cell);
+  // The detection's own check of the periodic length sees only this rank's disks: the
+  // same check on global values, on every rank together (a rank stopping alone hangs the others).
+  const double cell_global = std::max(2 * glob[1] + range, detect_opts.min_cell);
+  if (scene.box.periodic_x && scene.box.Lx() < 2 * cell_global) {
+    PetscInt n = scene.p.n_native, ntot = 0;
+    PetscCallMPI(MPI_Allreduce(&n, &ntot, 1, MPIU_INT, MPI_SUM, comm));
+    PetscCheck(ntot <= 1, comm, PETSC_ERR_ARG_OUTOFRANGE,
+               "Periodic box length %g is shorter than two interaction ranges (%g): too few disks across the periodic direction", scene.box.Lx(),
+               2 * cell_global);
+  }
   DetectStats ds;
   if (decomposer) PetscCall(decomposer->detect(*this, range, cell, &ds));
   else {
