@@ -136,6 +136,12 @@ PetscErrorCode Run()
   PetscCall(ReadRunOptions(&ro, &sim));
   DecomposeOptions dopt;
   PetscCall(DecomposeOptionsFromCommandLine(&dopt));
+  // Output paths are checked before anything is built: a missing or unwritable folder
+  // fails now, not after the run.
+  const std::string out_base = ro.output;
+  PetscCall(CheckOutputPaths({{"-cd_output", out_base.empty() ? "" : out_base + ".h5"}, {"-cd_output", out_base.empty() ? "" : out_base + ".xdmf"},
+                              {"-cd_csv", ro.csv}, {"-cd_summary", ro.summary}, {"-cd_export", ro.export_file}},
+                             PETSC_COMM_WORLD));
   if (!ro.quiet) {
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", git_revision(), size));
     PetscCall(SceneParamsView(sp));
@@ -152,10 +158,15 @@ PetscErrorCode Run()
   // printed a warning): reported in the summary.
   const bool prep_capped = sim.scene.prep_capped;
   const PetscInt prep_steps_done = sim.scene.prep_steps;
+  // A restart from a snapshot written on as many ranks with the same partition type
+  // continues bit for bit: each rank gets its particles in their order, its warm-start
+  // memory and the decomposition's state (RestartState).
+  RestartState restart;
+  restart.partition = size > 1 ? dopt.type : "none";
   if (ro.load[0]) {
     WarmStart warm;
     Scene loaded = sim.scene;
-    PetscCall(read_snapshot(ro.load, -1, loaded, PETSC_COMM_WORLD, &warm));
+    PetscCall(read_snapshot(ro.load, -1, loaded, PETSC_COMM_WORLD, &warm, nullptr, &restart));
     loaded.mat = sim.scene.mat;
     loaded.name = sim.scene.name;
     loaded.dt = sp.dt;
@@ -169,19 +180,26 @@ PetscErrorCode Run()
     if (!overridden.empty() && !ro.quiet)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "restart from %s: walls overridden: %s\n", ro.load, overridden.c_str()));
     PetscCall(SceneValidate(sim.scene));
-    // Warm start from the file's impulses.
-    Contacts c;
-    DetectOptions dopt;
-    PetscCall(detect_contacts(sim.scene, c, dopt, 2 * max_speed(sim.scene) * sim.scene.dt + dopt.margin, nullptr));
-    PetscCall(apply_warm_start(warm, c));
-    sim.memory.store(c);
+    if (restart.exact) {
+      sim.memory = restart.memory_in;  // every rank's own warm-start memory
+    } else {
+      if (!ro.quiet)
+        PetscCall(PetscPrintf(PETSC_COMM_WORLD, "restart from %s: not bit for bit (%s); particles in id order, warm start from the snapshot's contacts\n",
+                              ro.load, restart.why_not.c_str()));
+      // Warm start from the file's impulses.
+      Contacts c;
+      DetectOptions dopt;
+      PetscCall(detect_contacts(sim.scene, c, dopt, 2 * max_speed(sim.scene) * sim.scene.dt + dopt.margin, nullptr));
+      PetscCall(apply_warm_start(warm, c));
+      sim.memory.store(c);
+    }
   }
   t_build = MPI_Wtime() - t_build;
   PetscCall(sim.setup());
   // Distribution (thesis 9.4.1): every rank built the same scene; keep this rank's share.
   std::unique_ptr<Distributed> dist;
   if (size > 1) {
-    PetscCall(DistributedSetup(sim, dopt, &dist));
+    PetscCall(DistributedSetup(sim, dopt, &dist, restart.exact ? &restart.decomposition : nullptr));
     if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "decomposition: %s\n", dist->describe().c_str()));
   }
   double d_max = 2 * sim.scene.p.max_radius();
@@ -210,7 +228,10 @@ PetscErrorCode Run()
     PetscFunctionBeginUser;
     const double t0 = MPI_Wtime();
     PetscCall(PetscLogEventBegin(ev->output, 0, 0, 0, 0));
-    PetscCall(snap.write(sim.scene, sim.contacts, PETSC_COMM_WORLD));
+    restart.memory = &sim.memory;
+    restart.decomposition.clear();
+    if (dist) PetscCall(dist->save_state(&restart.decomposition));
+    PetscCall(snap.write(sim.scene, sim.contacts, PETSC_COMM_WORLD, &restart));
     PetscCall(PetscLogEventEnd(ev->output, 0, 0, 0, 0));
     t_output += MPI_Wtime() - t0;
     PetscFunctionReturn(0);

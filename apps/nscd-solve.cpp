@@ -27,27 +27,9 @@ static const char help[] =
 #include "nscd/app.hpp"
 #include "nscd/assembled.hpp"
 #include "nscd/fclib.hpp"
+#include "nscd/io.hpp"
 
 namespace {
-
-std::string json_escape(const std::string &s)
-{
-  std::string o;
-  for (char c : s) {
-    if (c == '"' || c == '\\') { o += '\\'; o += c; }
-    else if ((unsigned char)c < 0x20) { char b[8]; std::snprintf(b, sizeof b, "\\u%04x", c); o += b; }
-    else o += c;
-  }
-  return o;
-}
-
-std::string num(double v)
-{
-  if (!std::isfinite(v)) return "null";
-  char b[64];
-  std::snprintf(b, sizeof b, "%.6e", v);
-  return b;
-}
 
 // Broadcasts a string from rank 0.
 PetscErrorCode bcast_string(MPI_Comm comm, std::string *s)
@@ -90,6 +72,8 @@ PetscErrorCode run()
   PetscOptionsEnd();
   nscd::AssembledSolveSettings s;
   PetscCall(nscd::assembled_settings_from_options(comm, &s));
+  // Output paths are checked before the problem is read and solved.
+  PetscCall(nscd::CheckOutputPaths({{"-cd_json", json}, {"-cd_save", save}}, comm));
   if (!file[0]) {
     if (help_given) PetscFunctionReturn(0);
     SETERRQ(comm, PETSC_ERR_USER_INPUT, "no input file (nscd-solve FILE.hdf5 [options]; -help lists the options)");
@@ -113,49 +97,22 @@ PetscErrorCode run()
   nscd::AssembledSolveResult res;
   PetscCall(nscd::assembled_solve(P, s, r, u, &res));
 
-  std::string out = "{";
-  out += "\"file\": \"" + json_escape(file) + "\"";
-  out += ", \"contacts\": " + std::to_string(P.n_contacts);
-  out += ", \"dim\": " + std::to_string(P.dim);
-  out += ", \"solver\": \"" + json_escape(res.solver) + "\"";
-  out += ", \"ranks\": " + std::to_string(size);
-  out += ", \"sweeps\": " + std::to_string(res.sweeps);
-  out += ", \"status\": \"" + res.status + "\"";
-  out += ", \"error\": " + num(res.err.error);
-  out += ", \"error_siconos\": " + num(res.err.error_siconos);
-  out += ", \"time\": " + num(res.time);
-  out += ", \"tol\": " + num(s.tol);
-  out += ", \"edge_cut\": " + std::to_string(P.edge_cut);
-  if (res.solver == "nlgs" || res.solver == "jacobi") {
-    out += ", \"omega\": " + num(res.omega);
-    out += ", \"anderson\": " + std::to_string(res.anderson);
-    out += ", \"anderson_restarts\": " + std::to_string(res.anderson_restarts);
-    out += ", \"anderson_races\": " + std::to_string(res.anderson_races);
-    out += ", \"anderson_off_sweep\": " + std::to_string(res.anderson_off_sweep);
-  }
-  if (res.solver == "apgd") out += ", \"apgd_s_every\": " + std::to_string(s.s_every);
+  nscd::JsonWriter js;
+  js.add("file", std::string(file)).add("contacts", (long long)P.n_contacts).add("dim", (long long)P.dim)
+    .add("solver", res.solver).add("ranks", (long long)size).add("sweeps", (long long)res.sweeps).add("status", res.status)
+    .add("error", res.err.error).add("error_siconos", res.err.error_siconos).add("time", res.time).add("tol", s.tol)
+    .add("edge_cut", (long long)P.edge_cut);
+  if (res.solver == "nlgs" || res.solver == "jacobi")
+    js.add("omega", res.omega).add("anderson", (long long)res.anderson).add("anderson_restarts", (long long)res.anderson_restarts)
+      .add("anderson_races", (long long)res.anderson_races).add("anderson_off_sweep", (long long)res.anderson_off_sweep);
+  if (res.solver == "apgd") js.add("apgd_s_every", (long long)s.s_every);
   if (res.solver == "nlgs" && size > 1)
-    out += ", \"boundary_contacts\": " + std::to_string(res.boundary_contacts) +
-           ", \"boundary_omega\": " + num(res.boundary_omega);
-  if (res.frictionless) {
-    out += ", \"frictionless\": true, \"error_lcp\": " + num(res.error_lcp);
-    out += ", \"note\": \"vi solves the frictionless LCP (r_T = 0); error is the frictional natural map\"";
-  }
-  out += "}";
-  PetscCall(PetscPrintf(comm, "%s\n", out.c_str()));
-  if (json[0]) {
-    int ok = 1;
-    if (rank == 0) {
-      FILE *f = std::fopen(json, "w");
-      ok = f != nullptr;
-      if (f) {
-        std::fprintf(f, "%s\n", out.c_str());
-        std::fclose(f);
-      }
-    }
-    PetscCallMPI(MPI_Bcast(&ok, 1, MPI_INT, 0, comm));
-    PetscCheck(ok, comm, PETSC_ERR_FILE_OPEN, "cannot write %s", json);
-  }
+    js.add("boundary_contacts", (long long)res.boundary_contacts).add("boundary_omega", res.boundary_omega);
+  if (res.frictionless)
+    js.add("frictionless", true).add("error_lcp", res.error_lcp)
+      .add("note", "vi solves the frictionless LCP (r_T = 0); error is the frictional natural map");
+  PetscCall(PetscPrintf(comm, "%s\n", js.str(-1).c_str()));
+  if (json[0]) PetscCall(js.write(json, comm, -1));
   if (save[0]) {
     nscd::FclibSolution sol;
     PetscCall(nscd::assembled_gather_original(P, r, &sol.r));

@@ -720,3 +720,39 @@ TEST(IoPlot, PlotSnapshotScript)
   EXPECT_NE(std::system(("/usr/bin/python3 " + script + " " + base + ".h5 --index 7 -o " + dir + "/x.png >/dev/null 2>&1").c_str()), 0);
   EXPECT_FALSE(fs::exists(dir + "/x.png"));
 }
+
+// Issue 10: every write is checked (a full disk is an error, not a success); a device is
+// written in place and a symlink keeps pointing at its target, which gets the text; output
+// folders are checked before a run.
+TEST(IoFiles, WriteTextFileChecksEveryWriteAndKeepsLinksAndDevices)
+{
+  namespace fs = std::filesystem;
+  const std::string dir = tmp_dir("write_text");
+  EXPECT_EQ(write_text_file(dir + "/a.txt", "hello\n"), "");
+  EXPECT_EQ(slurp(dir + "/a.txt"), "hello\n");
+  const std::string full = write_text_file("/dev/full", "x");
+  EXPECT_NE(full.find("No space left on device"), std::string::npos) << full;
+  EXPECT_TRUE(fs::is_character_file("/dev/full"));
+  EXPECT_EQ(write_text_file("/dev/null", "x"), "");
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+  fs::remove(dir + "/link.txt");
+  fs::create_symlink("a.txt", dir + "/link.txt");
+  EXPECT_EQ(write_text_file(dir + "/link.txt", "via link\n"), "");
+  EXPECT_TRUE(fs::is_symlink(dir + "/link.txt"));
+  EXPECT_EQ(slurp(dir + "/a.txt"), "via link\n");
+  EXPECT_NE(write_text_file(dir, "x"), "");  // a directory
+  EXPECT_NE(write_text_file(dir + "/nosuch/b.txt", "x"), "");
+  for (const auto &e : fs::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();  // no temporary left
+
+  EXPECT_EQ(check_output_path(dir + "/new.json"), "");
+  EXPECT_NE(check_output_path(dir + "/nosuch/new.json").find("does not exist"), std::string::npos);
+  EXPECT_NE(check_output_path(dir).find("is a directory"), std::string::npos);
+
+  StepLog log;
+  EXPECT_NE(log.open("/dev/full", {"a", "b"}, PETSC_COMM_SELF), 0);
+  JsonWriter js;
+  js.add("a", 1);
+  EXPECT_NE(js.write("/dev/full", PETSC_COMM_SELF), 0);
+  EXPECT_EQ(js.str(-1), "{\"a\": 1}");
+}

@@ -279,7 +279,7 @@ TEST(IoMpi, SplitSceneWritesTheSameFile)
   std::string all;
   for (const std::string &d : diff) all += d + "\n";
   EXPECT_TRUE(nscd_test::all_ranks(diff.empty())) << all;
-  if (rank == 0) EXPECT_EQ(n_datasets, 2 * (11 + 11 + 12)) << "datasets compared";
+  if (rank == 0) EXPECT_EQ(n_datasets, 2 * (12 + 11 + 12)) << "datasets compared";  // particles (with external_force), contacts, walls
 
   // the check can fail: one changed impulse is found
   if (rank == 0) {

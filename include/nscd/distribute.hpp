@@ -115,7 +115,13 @@ public:
   // Collective on sim.comm. sim.scene holds either the whole scene on every rank
   // (n_native = n_global, as SceneBuild gives) or each rank's share (sum of n_native =
   // n_global). Keeps this rank's natives and hooks itself into sim (decomposer, exchanger).
-  PetscErrorCode setup(Simulation &sim, const DecomposeOptions &o);
+  // With state (save_state() of the same rank count and options, e.g. from a snapshot's
+  // restart data), each rank keeps exactly the natives it holds, in their order, and the
+  // grid, the cuts and the partition bookkeeping are those of the saved run: the run
+  // continues bit for bit.
+  PetscErrorCode setup(Simulation &sim, const DecomposeOptions &o, const std::vector<unsigned char> *state = nullptr);
+  // This rank's decomposition state (grid, cuts or strips, graph partition bookkeeping).
+  PetscErrorCode save_state(std::vector<unsigned char> *state) const;
 
   // Decomposer
   PetscErrorCode detect(Simulation &sim, double range, double cell, DetectStats *ds) override;
@@ -145,6 +151,7 @@ private:
 
 // Creates the decomposition (partitioner opt.type) and sets it up on sim.
 PetscErrorCode DistributedSetup(Simulation &sim, const DecomposeOptions &opt,
-                                std::unique_ptr<Distributed> *d);
+                                std::unique_ptr<Distributed> *d,
+                                const std::vector<unsigned char> *state = nullptr);
 
 } // namespace nscd

@@ -151,6 +151,8 @@ public:
   // Boundaries at the cell lines nearest to equal particle counts (n particle centres).
   static Strips equal_count(const CellGrid &grid, int np, PetscInt n, const double *x,
                             const double *y);
+  // The strips of a saved state (lines(), axis(); restart).
+  static Strips from_lines(const CellGrid &grid, int axis, const std::vector<PetscInt> &lines);
   int np() const { return (int)lines_.size() - 1; }
   int axis() const { return axis_; } // 0: slabs side by side along x; 1: along y
   const std::vector<PetscInt> &lines() const { return lines_; } // np+1 cell lines
@@ -327,6 +329,12 @@ public:
                            double threshold, bool *moved) override;
   std::string describe() const override { return tree_.describe(); }
   const OrbTree &tree() const { return tree_; }
+  // The tree of a saved state: np ranks on grid with the given shares (tree().shares()).
+  void restore(const CellGrid &grid, int np, const std::vector<double> &shares)
+  {
+    tree_ = OrbTree(grid, np);
+    tree_.set_shares(shares);
+  }
   double last_sigma = 0; // sigma_T of the last rebalance call
   double relax = 1;      // see OrbTree::balance
 
@@ -342,6 +350,7 @@ public:
   int owner(double x, double y) const override { return strips_.np() > 0 ? strips_.owner(x, y) : -1; }
   std::string describe() const override { return strips_.describe(); }
   const Strips &strips() const { return strips_; }
+  void restore(const Strips &s) { strips_ = s; }  // a saved state (restart)
   bool by_count = false; // equal particle count instead of equal area
 
 private:

@@ -832,7 +832,73 @@ struct Distributed::Impl {
 Distributed::Distributed() : impl_(new Impl(*this)) {}
 Distributed::~Distributed() = default;
 
-PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o)
+namespace {
+// The saved state as bytes (save_state, setup): plain values in a fixed order.
+struct StateOut {
+  std::vector<unsigned char> b;
+  template <class T> void put(const T &v)
+  {
+    static_assert(std::is_trivially_copyable<T>::value, "plain values only");
+    const unsigned char *q = (const unsigned char *)&v;
+    b.insert(b.end(), q, q + sizeof(T));
+  }
+  template <class T> void put_vec(const std::vector<T> &v)
+  {
+    put((std::int64_t)v.size());
+    for (const T &x : v) put(x);
+  }
+};
+struct StateIn {
+  const std::vector<unsigned char> &b;
+  size_t at = 0;
+  bool ok = true;
+  template <class T> T get()
+  {
+    T v{};
+    if (at + sizeof(T) > b.size()) { ok = false; return v; }
+    std::memcpy(&v, b.data() + at, sizeof(T));
+    at += sizeof(T);
+    return v;
+  }
+  template <class T> std::vector<T> get_vec()
+  {
+    const std::int64_t n = get<std::int64_t>();
+    std::vector<T> v;
+    if (n < 0 || (size_t)n * sizeof(T) > b.size() - std::min(at, b.size())) { ok = false; return v; }
+    for (std::int64_t k = 0; k < n; ++k) v.push_back(get<T>());
+    return v;
+  }
+};
+constexpr std::int64_t kStateVersion = 1;
+} // namespace
+
+PetscErrorCode Distributed::save_state(std::vector<unsigned char> *state) const
+{
+  PetscFunctionBeginUser;
+  const Impl &I = *impl_;
+  StateOut o;
+  o.put(kStateVersion);
+  o.put_vec(std::vector<char>(opt_.type.begin(), opt_.type.end()));
+  o.put((std::int64_t)I.size);
+  o.put((std::int64_t)(I.have_grid ? 1 : 0));
+  o.put(grid_.x0); o.put(grid_.y0); o.put(grid_.ax); o.put(grid_.ay);
+  o.put((std::int64_t)grid_.ncx); o.put((std::int64_t)grid_.ncy);
+  o.put_vec(I.orb ? I.orb->tree().shares() : std::vector<double>());
+  o.put((std::int64_t)(I.strips ? I.strips->strips().axis() : 0));
+  std::vector<std::int64_t> lines;
+  if (I.strips) for (PetscInt l : I.strips->strips().lines()) lines.push_back(l);
+  o.put_vec(lines);
+  o.put(I.p0);
+  o.put((std::int64_t)I.last_partition_step);
+  o.put_vec(I.exceptions);
+  o.put_vec(I.pending_dest);
+  o.put((std::int64_t)stats_.n_rebalance);
+  o.put((std::int64_t)stats_.n_repartition);
+  state->swap(o.b);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o, const std::vector<unsigned char> *state)
 {
   PetscFunctionBeginUser;
   Impl &I = *impl_;
@@ -872,6 +938,52 @@ PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o)
   I.rmax = rg[0];
   const double range = 2 * rg[1] * s.dt + sim.detect_opts.margin;
   I.width = std::max(o.width_factor * I.rmax, 2 * I.rmax + range);
+  if (state) {
+    // A saved state: this rank's natives stay as they are (in their order); the grid, the
+    // partitioner and the graph bookkeeping are those of the saved run.
+    StateIn in{*state};
+    const std::int64_t version = in.get<std::int64_t>();
+    const std::vector<char> type = in.get_vec<char>();
+    const std::int64_t np = in.get<std::int64_t>(), have = in.get<std::int64_t>();
+    CellGrid G;
+    G.x0 = in.get<double>(); G.y0 = in.get<double>(); G.ax = in.get<double>(); G.ay = in.get<double>();
+    G.ncx = (PetscInt)in.get<std::int64_t>(); G.ncy = (PetscInt)in.get<std::int64_t>();
+    const std::vector<double> shares = in.get_vec<double>();
+    const std::int64_t axis = in.get<std::int64_t>();
+    const std::vector<std::int64_t> lines = in.get_vec<std::int64_t>();
+    const double p0 = in.get<double>();
+    const std::int64_t last = in.get<std::int64_t>();
+    std::vector<std::uint64_t> exc = in.get_vec<std::uint64_t>();
+    std::vector<int> pend = in.get_vec<int>();
+    const std::int64_t nreb = in.get<std::int64_t>(), nrep = in.get<std::int64_t>();
+    const bool good = in.ok && in.at == state->size() && version == kStateVersion && np == I.size &&
+                      std::string(type.begin(), type.end()) == o.type && G.ncx >= 1 && G.ncy >= 1 &&
+                      (!I.orb || shares.size() == OrbTree(G, I.size).nodes().size()) &&
+                      (!I.strips || (PetscInt)lines.size() == I.size + 1) &&
+                      (pend.empty() || (PetscInt)pend.size() == p.n_native);
+    int lgood = good ? 1 : 0, ggood = 0;
+    PetscCallMPI(MPI_Allreduce(&lgood, &ggood, 1, MPI_INT, MPI_MIN, I.comm));
+    PetscCheck(ggood, I.comm, PETSC_ERR_ARG_WRONG,
+               "Distributed setup: the saved decomposition state does not match -cd_partition_type %s on %d ranks (or is damaged)",
+               o.type.c_str(), I.size);
+    PetscCheck(!replicated || I.size == 1, I.comm, PETSC_ERR_ARG_WRONG, "Distributed setup: a saved state needs each rank's share");
+    grid_ = G;
+    I.have_grid = have != 0;
+    if (I.orb) I.orb->restore(grid_, I.size, shares);
+    if (I.strips) {
+      std::vector<PetscInt> l(lines.begin(), lines.end());
+      I.strips->restore(Strips::from_lines(grid_, (int)axis, l));
+    }
+    I.p0 = p0;
+    I.last_partition_step = (PetscInt)last;
+    I.exceptions.swap(exc);
+    I.pending_dest.swap(pend);
+    stats_.n_rebalance = (PetscInt)nreb;
+    stats_.n_repartition = (PetscInt)nrep;
+    sim.decomposer = this;
+    sim.problem.exchanger = this;
+    PetscFunctionReturn(0);
+  }
   bool changed = false;
   PetscCall(I.update_grid(s, true, &changed));
   // Initial owners: the geometric partition (graph types start from the equal-area ORB).
@@ -1098,11 +1210,12 @@ PetscErrorCode Distributed::gather_ids(const Simulation &sim, std::vector<PetscI
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode DistributedSetup(Simulation &sim, const DecomposeOptions &opt, std::unique_ptr<Distributed> *d)
+PetscErrorCode DistributedSetup(Simulation &sim, const DecomposeOptions &opt, std::unique_ptr<Distributed> *d,
+                                const std::vector<unsigned char> *state)
 {
   PetscFunctionBeginUser;
   d->reset(new Distributed);
-  PetscCall((*d)->setup(sim, opt));
+  PetscCall((*d)->setup(sim, opt, state));
   PetscFunctionReturn(0);
 }
 

@@ -26,6 +26,15 @@ Strips Strips::equal_area(const CellGrid &grid, int np)
   return s;
 }
 
+Strips Strips::from_lines(const CellGrid &grid, int axis, const std::vector<PetscInt> &lines)
+{
+  Strips s;
+  s.grid_ = grid;
+  s.axis_ = axis;
+  s.lines_ = lines;
+  return s;
+}
+
 Strips Strips::equal_count(const CellGrid &grid, int np, PetscInt n, const double *x,
                            const double *y)
 {

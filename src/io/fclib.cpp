@@ -1,5 +1,6 @@
 // FCLIB HDF5 reader and writer (fclib.hpp), plain HDF5 C API.
 #include "nscd/fclib.hpp"
+#include "nscd/io.hpp"
 
 #include <hdf5.h>
 
@@ -44,6 +45,13 @@ struct H5Quiet {
   }
   ~H5Quiet() { H5Eset_auto2(H5E_DEFAULT, func, data); }
 };
+
+// " (<HDF5's innermost error>)" or "".
+std::string h5_why()
+{
+  const std::string t = hdf5_error_text();
+  return t.empty() ? t : " (" + t + ")";
+}
 
 bool exists(hid_t loc, const std::string &path)
 {
@@ -318,7 +326,7 @@ std::string fclib_write_local(const std::string &path, const FclibLocal &p, cons
   if (!bad.empty()) return path + ": refusing to write an inconsistent problem: " + bad;
   H5Quiet quiet;
   H5Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
-  if (file < 0) return path + ": cannot create";
+  if (file < 0) return path + ": cannot create" + h5_why();
   try {
     {
       H5Handle g(make_group(file, "/fclib_local"), H5Gclose);
@@ -354,9 +362,12 @@ std::string fclib_write_local(const std::string &path, const FclibLocal &p, cons
       if (!sol->r.empty()) write_vec(s, "r", sol->r);
     }
   } catch (const Fail &f) {
-    return path + ": " + f.what();
+    return path + ": " + f.what() + h5_why();
   }
-  if (H5Fflush(file, H5F_SCOPE_GLOBAL) < 0) return path + ": cannot flush";
+  // One close, which flushes: a full disk shows up here at the latest.
+  const hid_t id = file.id;
+  file.id = -1;
+  if (H5Fclose(id) < 0) return path + ": cannot flush and close the file" + h5_why();
   return "";
 }
 

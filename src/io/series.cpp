@@ -1,14 +1,145 @@
 // CSV time series and JSON run summaries (io.hpp).
 #include "nscd/io.hpp"
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cerrno>
+#include <climits>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <algorithm>
 
 namespace nscd {
+
+// ---- checked file output ------------------------------------------------------------
+
+namespace {
+
+std::string errno_text(int e) { return e ? std::string(": ") + std::strerror(e) : std::string(); }
+
+// Writes text to an open stream and closes it; every step is checked (a full disk shows
+// up at fwrite, at fflush or only at fclose).
+bool put_and_close(std::FILE *f, const std::string &text, int *err)
+{
+  errno = 0;
+  bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  ok = std::fflush(f) == 0 && ok;
+  ok = !std::ferror(f) && ok;
+  if (!ok && !*err) *err = errno;
+  errno = 0;
+  if (std::fclose(f) != 0) {
+    if (!*err) *err = errno;
+    ok = false;
+  }
+  return ok;
+}
+
+std::string dir_of(const std::string &path)
+{
+  const size_t s = path.find_last_of('/');
+  if (s == std::string::npos) return ".";
+  if (s == 0) return "/";
+  return path.substr(0, s);
+}
+
+} // namespace
+
+std::string write_text_file(const std::string &path_in, const std::string &text)
+{
+  if (path_in.empty()) return "empty file name";
+  std::string path = path_in;
+  struct stat st;
+  bool exists = ::lstat(path.c_str(), &st) == 0;
+  if (exists && S_ISLNK(st.st_mode)) {
+    // A symlink stays a symlink: its target gets the content.
+    char buf[PATH_MAX];
+    if (::realpath(path.c_str(), buf)) {
+      path = buf;
+    } else {
+      // A dangling link: its target is created.
+      const ssize_t n = ::readlink(path.c_str(), buf, sizeof buf - 1);
+      if (n <= 0) return "cannot write " + path_in + ": cannot read the symlink" + errno_text(errno);
+      buf[n] = '\0';
+      const std::string target(buf);
+      path = target[0] == '/' ? target : dir_of(path) + "/" + target;
+      if (::lstat(path.c_str(), &st) == 0)
+        return "cannot write " + path_in + ": its symlink target " + path + " cannot be resolved";
+    }
+    exists = ::stat(path.c_str(), &st) == 0;
+  }
+  int err = 0;
+  if (exists && !S_ISREG(st.st_mode)) {
+    if (S_ISDIR(st.st_mode)) return "cannot write " + path_in + ": it is a directory";
+    if (!S_ISCHR(st.st_mode))
+      return "cannot write " + path_in + ": not a regular file or a character device (a fifo, socket or block device is not replaced)";
+    // A device is written in place (renaming a file over it would replace the node).
+    errno = 0;
+    std::FILE *f = std::fopen(path.c_str(), "w");
+    if (!f) return "cannot open " + path_in + errno_text(errno);
+    if (!put_and_close(f, text, &err)) return "cannot write " + path_in + errno_text(err);
+    return "";
+  }
+  // A regular file (or a new one): written to a temporary file next to it and renamed over
+  // it, so that a reader never sees a half-written file and a failed write keeps the old one.
+  const std::string tmp = path + ".tmp" + std::to_string((long long)::getpid());
+  errno = 0;
+  std::FILE *f = std::fopen(tmp.c_str(), "w");
+  if (!f) return "cannot create " + tmp + errno_text(errno);
+  if (!put_and_close(f, text, &err)) {
+    std::remove(tmp.c_str());
+    return "cannot write " + path_in + errno_text(err);
+  }
+  errno = 0;
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    err = errno;
+    std::remove(tmp.c_str());
+    return "cannot rename " + tmp + " to " + path + errno_text(err);
+  }
+  return "";
+}
+
+std::string check_output_path(const std::string &path)
+{
+  if (path.empty()) return "";
+  struct stat st;
+  if (::stat(path.c_str(), &st) == 0) {
+    if (S_ISDIR(st.st_mode)) return path + " is a directory";
+    if (::access(path.c_str(), W_OK) != 0) return path + " is not writable" + errno_text(errno);
+    return "";
+  }
+  const std::string dir = dir_of(path);
+  if (::stat(dir.c_str(), &st) != 0) return "folder " + dir + " of " + path + " does not exist";
+  if (!S_ISDIR(st.st_mode)) return dir + " (the folder of " + path + ") is not a folder";
+  if (::access(dir.c_str(), W_OK | X_OK) != 0) return "folder " + dir + " of " + path + " is not writable" + errno_text(errno);
+  return "";
+}
+
+PetscErrorCode CheckOutputPaths(const std::vector<std::pair<std::string, std::string>> &paths, MPI_Comm comm)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  std::string msg;
+  if (rank == 0)
+    for (const auto &p : paths) {
+      if (p.second.empty()) continue;
+      const std::string why = check_output_path(p.second);
+      if (!why.empty()) {
+        msg = p.first + " " + p.second + ": " + why;
+        break;
+      }
+    }
+  int n = (int)msg.size();
+  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
+  msg.resize((size_t)n);
+  if (n > 0) PetscCallMPI(MPI_Bcast(&msg[0], n, MPI_CHAR, 0, comm));
+  PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_OPEN, "cannot write output: %s", msg.c_str());
+  PetscFunctionReturn(0);
+}
 
 // ---- StepLog ------------------------------------------------------------------------
 
@@ -26,22 +157,36 @@ PetscErrorCode StepLog::open(const std::string &path, const std::vector<std::str
     PetscCheck(c.find_first_of(",\n\r\"") == std::string::npos, comm, PETSC_ERR_ARG_WRONG,
                "CSV column name '%s' contains a comma, quote or newline", c.c_str());
   PetscCallMPI(MPI_Comm_rank(comm, &rank_));
+  comm_ = comm;
+  path_ = path;
   columns_ = columns;
-  int ok = 1;
+  int err = 0;
   if (rank_ == 0) {
+    errno = 0;
     f_ = std::fopen(path.c_str(), "w");
     if (f_) {
-      for (size_t k = 0; k < columns.size(); ++k) std::fprintf(f_, "%s%s", k ? "," : "", columns[k].c_str());
-      std::fputc('\n', f_);
-      ok = std::fflush(f_) == 0;
+      std::string line;
+      for (size_t k = 0; k < columns.size(); ++k) line += (k ? "," : "") + columns[k];
+      line += '\n';
+      err = put(line);
     } else {
-      ok = 0;
+      err = errno ? errno : EIO;
     }
   }
-  PetscCallMPI(MPI_Bcast(&ok, 1, MPI_INT, 0, comm));
-  PetscCheck(ok, comm, PETSC_ERR_FILE_OPEN, "cannot write CSV file %s", path.c_str());
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm));
+  PetscCheck(!err, comm, PETSC_ERR_FILE_OPEN, "cannot write CSV file %s: %s", path.c_str(), std::strerror(err));
   open_ = true;
   PetscFunctionReturn(0);
+}
+
+// Rank 0: one line, flushed; the errno of a failure (0 when written).
+int StepLog::put(const std::string &line)
+{
+  errno = 0;
+  bool ok = std::fwrite(line.data(), 1, line.size(), f_) == line.size();
+  ok = std::fflush(f_) == 0 && ok;
+  ok = !std::ferror(f_) && ok;
+  return ok ? 0 : (errno ? errno : EIO);
 }
 
 PetscErrorCode StepLog::row(const std::vector<double> &values)
@@ -50,22 +195,38 @@ PetscErrorCode StepLog::row(const std::vector<double> &values)
   PetscCheck(open_, PETSC_COMM_SELF, PETSC_ERR_ORDER, "StepLog::row before open");
   PetscCheck(values.size() == columns_.size(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ,
              "StepLog row has %d values for %d columns", (int)values.size(), (int)columns_.size());
-  if (rank_ != 0) PetscFunctionReturn(0);
-  for (size_t k = 0; k < values.size(); ++k) std::fprintf(f_, "%s%.17g", k ? "," : "", values[k]);
-  std::fputc('\n', f_);
-  PetscCheck(std::fflush(f_) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write CSV row");
+  int err = 0;
+  if (rank_ == 0) {
+    std::string line;
+    char buf[32];
+    for (size_t k = 0; k < values.size(); ++k) {
+      std::snprintf(buf, sizeof buf, "%s%.17g", k ? "," : "", values[k]);
+      line += buf;
+    }
+    line += '\n';
+    err = put(line);
+  }
+  // Rank 0's verdict on every rank: a failed row stops all of them together.
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
+  PetscCheck(!err, comm_, PETSC_ERR_FILE_WRITE, "cannot write a row of CSV file %s: %s", path_.c_str(), std::strerror(err));
   PetscFunctionReturn(0);
 }
 
 PetscErrorCode StepLog::close()
 {
   PetscFunctionBeginUser;
+  int err = 0;
   if (f_) {
-    const int e = std::fclose(f_);
+    errno = 0;
+    if (std::fclose(f_) != 0) err = errno ? errno : EIO;
     f_ = nullptr;
-    PetscCheck(e == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot close CSV file");
   }
+  const bool was_open = open_;
   open_ = false;
+  if (was_open) {
+    PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
+    PetscCheck(!err, comm_, PETSC_ERR_FILE_WRITE, "cannot close CSV file %s: %s", path_.c_str(), std::strerror(err));
+  }
   PetscFunctionReturn(0);
 }
 
@@ -226,15 +387,17 @@ void JsonWriter::render(std::string &out, int indent, int level) const
     out += "{}";
     return;
   }
-  const std::string nl = indent > 0 ? "\n" : "", pad((size_t)(indent * (level + 1)), ' '),
-                    pad0((size_t)(indent * level), ' ');
+  // indent < 0: one line with a space after ':' and ',' (nscd-solve's output).
+  const int in = std::max(indent, 0);
+  const std::string nl = indent > 0 ? "\n" : "", pad((size_t)(in * (level + 1)), ' '),
+                    pad0((size_t)(in * level), ' ');
   out += "{" + nl;
   for (size_t k = 0; k < entries_.size(); ++k) {
     const Entry &e = entries_[k];
-    out += pad + quote(e.key) + (indent > 0 ? ": " : ":");
+    out += pad + quote(e.key) + (indent != 0 ? ": " : ":");
     if (!e.object.empty()) e.object[0].render(out, indent, level + 1);
     else out += e.leaf;
-    if (k + 1 < entries_.size()) out += ",";
+    if (k + 1 < entries_.size()) out += indent < 0 ? ", " : ",";
     out += nl;
   }
   out += pad0 + "}";
@@ -253,19 +416,17 @@ PetscErrorCode JsonWriter::write(const std::string &path, MPI_Comm comm, int ind
   PetscMPIInt rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  int ok = 1;
+  std::string msg;
   if (rank == 0) {
-    const std::string tmp = path + ".tmp", text = str(indent);
-    std::FILE *f = std::fopen(tmp.c_str(), "w");
-    ok = f != nullptr;
-    if (f) {
-      ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-      ok = (std::fclose(f) == 0) && ok;
-      ok = ok && std::rename(tmp.c_str(), path.c_str()) == 0;
-    }
+    std::string text = str(indent);
+    if (text.empty() || text.back() != '\n') text += '\n';
+    msg = write_text_file(path, text);
   }
-  PetscCallMPI(MPI_Bcast(&ok, 1, MPI_INT, 0, comm));
-  PetscCheck(ok, comm, PETSC_ERR_FILE_WRITE, "cannot write JSON file %s", path.c_str());
+  int n = (int)msg.size();
+  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
+  msg.resize((size_t)n);
+  if (n > 0) PetscCallMPI(MPI_Bcast(&msg[0], n, MPI_CHAR, 0, comm));
+  PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_WRITE, "%s", msg.c_str());
   PetscFunctionReturn(0);
 }
 

@@ -8,8 +8,12 @@
 #include "nscd/io.hpp"
 
 #include <hdf5.h>
+#include <fcntl.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdarg>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -19,9 +23,77 @@
 #include <vector>
 
 namespace nscd {
+
+void hdf5_errors_quiet() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+
+std::string hdf5_error_text()
+{
+  // The innermost error (walked upward: the first one is the most specific), e.g. the
+  // system call that failed with its errno text.
+  struct Walk {
+    static herr_t cb(unsigned n, const H5E_error2_t *e, void *data)
+    {
+      std::string &out = *(std::string *)data;
+      if (n == 0 && e && e->desc) out = e->desc;
+      return 0;
+    }
+  };
+  std::string text;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, Walk::cb, &text);
+  // A failed write or read names the file, the descriptor, buffers and offsets: keep the
+  // system's message ("error message = 'No space left on device'") when there is one.
+  const std::string tag = "error message = '";
+  const size_t a = text.find(tag);
+  if (a != std::string::npos) {
+    const size_t b = text.find('\'', a + tag.size());
+    const std::string sys = text.substr(a + tag.size(), b == std::string::npos ? std::string::npos : b - a - tag.size());
+    const size_t c = text.find(',');
+    text = (c != std::string::npos ? text.substr(0, c) : std::string("system error")) + ": " + sys;
+  }
+  return text;
+}
+
+// Rank 0: the restart state of every rank, in rank order (write_group's "restart" group).
+struct RestartGathered {
+  std::string partition;
+  std::vector<std::int64_t> order, rank_count;       // natives in memory order, per rank
+  std::vector<std::uint64_t> mem_key;                 // warm-start memory, per rank
+  std::vector<double> mem_r;                          // rn, rt, tr per entry
+  std::vector<std::int64_t> mem_count;
+  std::vector<unsigned char> blob;                    // decomposition state, per rank
+  std::vector<std::int64_t> blob_count;
+};
+
 namespace {
 
 constexpr const char *kFormat = "nscd-snapshot-1";
+
+// printf onto the end of a string.
+__attribute__((format(printf, 2, 3))) void appendf(std::string &out, const char *fmt, ...)
+{
+  char buf[1024];
+  va_list ap;
+  va_start(ap, fmt);
+  const int n = std::vsnprintf(buf, sizeof buf, fmt, ap);
+  va_end(ap);
+  if (n < 0) return;
+  if ((size_t)n < sizeof buf) {
+    out += buf;
+    return;
+  }
+  std::vector<char> big((size_t)n + 1);
+  va_start(ap, fmt);
+  std::vsnprintf(big.data(), big.size(), fmt, ap);
+  va_end(ap);
+  out += big.data();
+}
+
+// "HDF5: cannot <what> (<HDF5's innermost error>)".
+std::string h5_fail(const std::string &what)
+{
+  const std::string why = hdf5_error_text();
+  return "HDF5: cannot " + what + (why.empty() ? "" : " (" + why + ")");
+}
 
 // ---- HDF5 helpers (rank 0 only; they throw std::runtime_error) -----------------------
 
@@ -31,11 +103,20 @@ struct Hid {
   Hid() = default;
   explicit Hid(hid_t i, const std::string &what = "") : id(i)
   {
-    if (id < 0) throw std::runtime_error("HDF5: cannot " + what);
+    if (id < 0) throw std::runtime_error(h5_fail(what));
   }
   Hid(const Hid &) = delete;
   Hid &operator=(const Hid &) = delete;
   Hid(Hid &&o) noexcept : id(o.id) { o.id = -1; }
+  Hid &operator=(Hid &&o) noexcept
+  {
+    if (this != &o) {
+      reset();
+      id = o.id;
+      o.id = -1;
+    }
+    return *this;
+  }
   ~Hid() { reset(); }
   void reset()
   {
@@ -57,7 +138,7 @@ struct Hid {
 
 void check(herr_t e, const std::string &what)
 {
-  if (e < 0) throw std::runtime_error("HDF5: cannot " + what);
+  if (e < 0) throw std::runtime_error(h5_fail(what));
 }
 
 Hid make_group(hid_t parent, const std::string &name)
@@ -67,14 +148,42 @@ Hid make_group(hid_t parent, const std::string &name)
 }
 
 // A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
+// Writes of dataset contents put off until the file has room for them (append_group): the
+// datasets are created with their space allocated at once, the data waits here.
+struct PendingWrites {
+  struct W {
+    Hid ds, type;
+    std::string name;
+    std::vector<char> bytes;
+  };
+  std::vector<W> w;
+};
+PendingWrites *g_pending = nullptr;  // rank 0, set while append_group builds a snapshot
+
+// A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
 void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n, hsize_t cols = 0)
 {
   hsize_t dims[2] = {n, cols};
   Hid space(H5Screate_simple(cols ? 2 : 1, dims, nullptr), "create dataspace");
-  Hid ds(H5Dcreate2(g, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+  Hid dcpl(H5Pcreate(H5P_DATASET_CREATE), "create a dataset property list");
+  if (g_pending) {
+    check(H5Pset_alloc_time(dcpl, H5D_ALLOC_TIME_EARLY), "set the allocation time");
+    check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "set the fill time");
+  }
+  Hid ds(H5Dcreate2(g, name, type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT),
          std::string("create dataset ") + name);
-  if (n > 0 && data)
-    check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
+  if (!(n > 0 && data)) return;
+  if (g_pending) {
+    PendingWrites::W w;
+    w.type = Hid(H5Tcopy(type), "copy a datatype");
+    const size_t bytes = (size_t)n * (size_t)(cols ? cols : 1) * H5Tget_size(type);
+    w.bytes.assign((const char *)data, (const char *)data + bytes);
+    w.name = name;
+    w.ds = std::move(ds);
+    g_pending->w.push_back(std::move(w));
+    return;
+  }
+  check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
 }
 void write_ds(hid_t g, const char *name, const std::vector<double> &v, hsize_t cols = 0)
 {
@@ -181,7 +290,10 @@ Hid open_file(const std::string &path, unsigned flags)
   hid_t f = -1;
   H5E_BEGIN_TRY { f = H5Fopen(path.c_str(), flags, H5P_DEFAULT); }
   H5E_END_TRY;
-  if (f < 0) throw std::runtime_error("cannot open HDF5 file " + path);
+  if (f < 0) {
+    const std::string why = hdf5_error_text();
+    throw std::runtime_error("cannot open HDF5 file " + path + (why.empty() ? "" : " (" + why + ")"));
+  }
   return Hid(f);
 }
 
@@ -212,13 +324,13 @@ PetscErrorCode gatherv(const std::vector<T> &local, MPI_Datatype type, MPI_Comm 
 }
 
 // Broadcasts rank 0's error text; every rank returns an error when it is not empty.
-PetscErrorCode bcast_error(const std::string &err, MPI_Comm comm, int rank)
+PetscErrorCode bcast_error(const std::string &err, MPI_Comm comm, int rank, PetscErrorCode code = PETSC_ERR_FILE_UNEXPECTED)
 {
   PetscFunctionBeginUser;
   int len = (int)err.size();
   PetscCallMPI(MPI_Bcast(&len, 1, MPI_INT, 0, comm));
   if (len > 0) {
-    SETERRQ(comm, PETSC_ERR_FILE_UNEXPECTED, "%s", rank == 0 ? err.c_str() : "I/O error on rank 0");
+    SETERRQ(comm, code, "%s", rank == 0 ? err.c_str() : "I/O error on rank 0");
   }
   PetscFunctionReturn(0);
 }
@@ -230,7 +342,7 @@ std::string basename_of(const std::string &path)
 }
 
 // Per-particle record gathered to rank 0.
-enum PF { P_ID, P_X, P_Y, P_VX, P_VY, P_W, P_TH, P_R, P_M, P_I, P_IM, P_II, P_N };
+enum PF { P_ID, P_X, P_Y, P_VX, P_VY, P_W, P_TH, P_R, P_M, P_I, P_IM, P_II, P_FX, P_FY, P_N };
 // Per-contact record (the key travels separately as uint64).
 enum CF { C_WALL, C_AX, C_AY, C_BX, C_BY, C_NX, C_NY, C_RN, C_RT, C_GAP, C_TR, C_N };
 
@@ -274,7 +386,7 @@ std::vector<size_t> sorted_order(size_t n, Less less)
 
 // Rank 0: writes one snapshot group from the gathered records.
 void write_group(hid_t file, const std::string &gname, const Scene &s, const std::vector<double> &prec,
-                 const std::vector<double> &crec, const std::vector<std::uint64_t> &ckey)
+                 const std::vector<double> &crec, const std::vector<std::uint64_t> &ckey, const RestartGathered *rg)
 {
   const size_t n = prec.size() / P_N, m = ckey.size(), nw = s.walls.size();
   Hid g = make_group(file, gname);
@@ -296,7 +408,7 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
     const std::vector<size_t> o =
         sorted_order(n, [&](size_t a, size_t b) { return prec[a * P_N + P_ID] < prec[b * P_N + P_ID]; });
     std::vector<std::int64_t> id(n);
-    std::vector<double> x(3 * n), v(3 * n), w(n), th(n), r(n), mass(n), I(n), im(n), ii(n);
+    std::vector<double> x(3 * n), v(3 * n), w(n), th(n), r(n), mass(n), I(n), im(n), ii(n), fe(3 * n);
     for (size_t k = 0; k < n; ++k) {
       const double *q = &prec[o[k] * P_N];
       id[k] = (std::int64_t)q[P_ID];
@@ -304,6 +416,7 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
       v[3 * k] = q[P_VX]; v[3 * k + 1] = q[P_VY]; v[3 * k + 2] = 0;
       w[k] = q[P_W]; th[k] = q[P_TH]; r[k] = q[P_R]; mass[k] = q[P_M]; I[k] = q[P_I];
       im[k] = q[P_IM]; ii[k] = q[P_II];
+      fe[3 * k] = q[P_FX]; fe[3 * k + 1] = q[P_FY]; fe[3 * k + 2] = 0;
     }
     Hid pg = make_group(g, "particles");
     write_ds(pg, "id", H5T_NATIVE_INT64, id.data(), n);
@@ -316,6 +429,7 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
     write_ds(pg, "inertia", I);
     write_ds(pg, "inv_mass", im);
     write_ds(pg, "inv_inertia", ii);
+    write_ds(pg, "external_force", fe, 3);
     std::vector<std::int32_t> vertex(n);  // the Polyvertex connectivity (XDMF needs it for cells)
     std::iota(vertex.begin(), vertex.end(), 0);
     write_ds(pg, "vertex", H5T_NATIVE_INT32, vertex.data(), n);
@@ -393,6 +507,20 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
     check(H5Tset_size(st, len), "set string size");
     write_ds(wg, "name", st, names.data(), nw);
   }
+
+  // What an exact restart on the same rank count needs (read_snapshot, RestartState).
+  if (rg) {
+    Hid rg_g = make_group(g, "restart");
+    write_attr_i(rg_g, "ranks", (std::int64_t)rg->rank_count.size());
+    write_attr(rg_g, "partition", rg->partition);
+    write_ds(rg_g, "order", H5T_NATIVE_INT64, rg->order.data(), rg->order.size());
+    write_ds(rg_g, "rank_count", H5T_NATIVE_INT64, rg->rank_count.data(), rg->rank_count.size());
+    write_ds(rg_g, "memory_key", H5T_NATIVE_UINT64, rg->mem_key.data(), rg->mem_key.size());
+    write_ds(rg_g, "memory_impulse", rg->mem_r, 3);
+    write_ds(rg_g, "memory_count", H5T_NATIVE_INT64, rg->mem_count.data(), rg->mem_count.size());
+    write_ds(rg_g, "decomposition", H5T_NATIVE_UCHAR, rg->blob.data(), rg->blob.size());
+    write_ds(rg_g, "decomposition_count", H5T_NATIVE_INT64, rg->blob_count.data(), rg->blob_count.size());
+  }
 }
 
 } // namespace
@@ -440,23 +568,27 @@ PetscErrorCode SnapshotWriter::open(const std::string &path_base, MPI_Comm comm,
         write_attr(file, "git_rev", std::string(git_revision()));
         Hid g = make_group(file, "snapshots");
         g.reset();
-        check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + h5_path_);
+        const hid_t id = file.id;
+        file.id = -1;
+        check(H5Fclose(id), "flush and close " + h5_path_);
       }
     } catch (const std::exception &e) {
       err = e.what();
     }
   }
-  PetscCall(bcast_error(err, comm, rank_));
+  PetscCall(bcast_error(err, comm, rank_, PETSC_ERR_FILE_WRITE));
   open_ = true;
   // every rank knows how many snapshots there are
   PetscInt count = (PetscInt)steps_.size();
   PetscCallMPI(MPI_Bcast(&count, 1, MPIU_INT, 0, comm));
   if (rank_ != 0) steps_.assign(count, Entry());
-  if (rank_ == 0) PetscCall(write_xdmf());
+  err.clear();
+  if (rank_ == 0) err = write_xdmf();
+  PetscCall(bcast_error(err, comm, rank_, PETSC_ERR_FILE_WRITE));
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm comm)
+PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm comm, const RestartState *rs)
 {
   PetscFunctionBeginUser;
   PetscCheck(open_, comm, PETSC_ERR_ORDER, "SnapshotWriter::write before open");
@@ -468,6 +600,7 @@ PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm
     q[P_X] = p.x[i]; q[P_Y] = p.y[i]; q[P_VX] = p.vx[i]; q[P_VY] = p.vy[i]; q[P_W] = p.w[i];
     q[P_TH] = p.theta[i]; q[P_R] = p.r[i]; q[P_M] = p.m[i]; q[P_I] = p.I[i];
     q[P_IM] = p.inv_m[i]; q[P_II] = p.inv_I[i];
+    q[P_FX] = p.fx[i]; q[P_FY] = p.fy[i];
   }
   for (PetscInt a = 0; a < c.pw.n_owned; ++a)
     PetscCheck(c.pw.row[a].j >= 0 && c.pw.row[a].j < (PetscInt)s.walls.size(), PETSC_COMM_SELF,
@@ -486,6 +619,40 @@ PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm
   PetscCall(gatherv(prec, MPI_DOUBLE, comm, rank_, &pall));
   PetscCall(gatherv(crec, MPI_DOUBLE, comm, rank_, &call));
   PetscCall(gatherv(ckey, MPI_UINT64_T, comm, rank_, &kall));
+  // The restart state: the gathered particles are in rank order and, within a rank, in
+  // memory order; with the counts per rank that is the order of every rank's natives.
+  RestartGathered rg;
+  if (rs) {
+    PetscMPIInt size;
+    PetscCallMPI(MPI_Comm_size(comm, &size));
+    rg.partition = rs->partition;
+    const std::int64_t counts[3] = {(std::int64_t)p.n_native, rs->memory ? (std::int64_t)rs->memory->key.size() : 0,
+                                    (std::int64_t)rs->decomposition.size()};
+    std::vector<std::int64_t> all(rank_ == 0 ? 3 * (size_t)size : 0);
+    PetscCallMPI(MPI_Gather(counts, 3, MPI_INT64_T, all.data(), 3, MPI_INT64_T, 0, comm));
+    for (PetscMPIInt r = 0; r < size && rank_ == 0; ++r) {
+      rg.rank_count.push_back(all[3 * r]);
+      rg.mem_count.push_back(all[3 * r + 1]);
+      rg.blob_count.push_back(all[3 * r + 2]);
+    }
+    if (rank_ == 0)
+      for (size_t k = 0; k < pall.size() / P_N; ++k) rg.order.push_back((std::int64_t)pall[k * P_N + P_ID]);
+    std::vector<std::uint64_t> mk;
+    std::vector<double> mr;
+    if (rs->memory) {
+      const ImpulseMemory &m = *rs->memory;
+      mk = m.key;
+      mr.resize(3 * m.key.size());
+      for (size_t e = 0; e < m.key.size(); ++e) {
+        mr[3 * e] = m.rn[e];
+        mr[3 * e + 1] = m.rt[e];
+        mr[3 * e + 2] = e < m.tr.size() ? m.tr[e] : 0.0;
+      }
+    }
+    PetscCall(gatherv(mk, MPI_UINT64_T, comm, rank_, &rg.mem_key));
+    PetscCall(gatherv(mr, MPI_DOUBLE, comm, rank_, &rg.mem_r));
+    PetscCall(gatherv(rs->decomposition, MPI_UNSIGNED_CHAR, comm, rank_, &rg.blob));
+  }
 
   Entry e;
   char name[32];
@@ -496,26 +663,75 @@ PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm
   e.n_particles = (PetscInt)(pall.size() / P_N);
   e.n_contacts = (PetscInt)kall.size();
   std::string err;
-  if (rank_ == 0) {
-    try {
-      Hid file = open_file(h5_path_, H5F_ACC_RDWR);
-      write_group(file, e.group, s, pall, call, kall);
-      check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + h5_path_);
-      const hid_t id = file.id;
-      file.id = -1;
-      check(H5Fclose(id), "close " + h5_path_);
-    } catch (const std::exception &ex) {
-      err = ex.what();
-    }
-  }
-  PetscCall(bcast_error(err, comm, rank_));
+  if (rank_ == 0) err = append_group(e.group, s, pall, call, kall, rs ? &rg : nullptr);
+  PetscCall(bcast_error(err, comm, rank_, PETSC_ERR_FILE_WRITE));
   PetscInt counts[2] = {e.n_particles, e.n_contacts};
   PetscCallMPI(MPI_Bcast(counts, 2, MPIU_INT, 0, comm));
   e.n_particles = counts[0];
   e.n_contacts = counts[1];
   steps_.push_back(e);
-  if (rank_ == 0) PetscCall(write_xdmf());
+  if (rank_ == 0) err = write_xdmf();
+  PetscCall(bcast_error(err, comm, rank_, PETSC_ERR_FILE_WRITE));
   PetscFunctionReturn(0);
+}
+
+// Rank 0: appends one snapshot group to the file, or leaves the file with the snapshots it
+// had. A full disk must not damage the snapshots already written (HDF5 rewrites metadata
+// of the file in place at the flush; a flush that fails half-way leaves a file nobody can
+// read). So the new group is first built with the space of its datasets allocated but no
+// data written, the file is then extended on disk to its new end (posix_fallocate: the
+// file system reserves the blocks or says ENOSPC), and only then are the data written and
+// the file flushed and closed, into space the file system has already given. When the
+// space is not there, the new group is unlinked and the file closed as it was. The file
+// is closed exactly once (a failed close is reported, never retried).
+std::string SnapshotWriter::append_group(const std::string &gname, const Scene &s, const std::vector<double> &pall,
+                                         const std::vector<double> &call, const std::vector<std::uint64_t> &kall,
+                                         const RestartGathered *rg) const
+{
+  const std::string which = "snapshot " + std::to_string(steps_.size()) + " (step " + std::to_string((long long)s.step) + ")";
+  hid_t fid = -1;
+  std::string err;
+  PendingWrites pend;
+  try {
+    Hid file = open_file(h5_path_, H5F_ACC_RDWR);
+    try {
+      g_pending = &pend;
+      write_group(file, gname, s, pall, call, kall, rg);
+      g_pending = nullptr;
+      haddr_t eoa = 0;
+      check(H5Fget_eoa(file, &eoa), "get the end of " + h5_path_);
+      // Room for the metadata the flush may still allocate.
+      const off_t want = (off_t)eoa + (off_t)kFlushSlack;
+      const int fd = ::open(h5_path_.c_str(), O_WRONLY);
+      if (fd < 0) throw std::runtime_error("cannot open " + h5_path_ + ": " + std::strerror(errno));
+      const int r = ::posix_fallocate(fd, 0, want);
+      ::close(fd);
+      if (r != 0)
+        throw std::runtime_error("cannot extend " + h5_path_ + " to " + std::to_string((long long)want) +
+                                 " bytes for " + which + ": " + std::strerror(r));
+      for (PendingWrites::W &w : pend.w)
+        check(H5Dwrite(w.ds, w.type, H5S_ALL, H5S_ALL, H5P_DEFAULT, w.bytes.data()), "write " + w.name);
+      pend.w.clear();
+    } catch (const std::exception &ex) {
+      g_pending = nullptr;
+      err = ex.what();
+      pend.w.clear();
+      H5Ldelete(file, gname.c_str(), H5P_DEFAULT);  // the half-built group goes
+    }
+    fid = file.id;
+    file.id = -1;
+  } catch (const std::exception &ex) {
+    g_pending = nullptr;
+    return ex.what();
+  }
+  if (H5Fclose(fid) < 0) {
+    const std::string why = hdf5_error_text();
+    if (err.empty()) err = "HDF5: cannot flush and close " + h5_path_ + (why.empty() ? "" : " (" + why + ")");
+    else err += "; closing the file failed too (" + why + ")";
+  }
+  if (!err.empty())
+    err += "; " + which + " was not written, the file keeps the " + std::to_string(steps_.size()) + " before it";
+  return err;
 }
 
 PetscErrorCode SnapshotWriter::close()
@@ -527,35 +743,33 @@ PetscErrorCode SnapshotWriter::close()
 
 // The XDMF index of every snapshot so far, written to a temporary file and renamed so a
 // reader never sees a half-written file.
-PetscErrorCode SnapshotWriter::write_xdmf() const
+std::string SnapshotWriter::write_xdmf() const
 {
-  PetscFunctionBeginUser;
-  const std::string tmp = xdmf_path_ + ".tmp", h5 = basename_of(h5_path_);
-  std::FILE *f = std::fopen(tmp.c_str(), "w");
-  PetscCheck(f, PETSC_COMM_SELF, PETSC_ERR_FILE_OPEN, "cannot open %s", tmp.c_str());
-  std::fprintf(f, "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n"
+  const std::string h5 = basename_of(h5_path_);
+  std::string out;
+  appendf(out, "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n"
                   "<Xdmf Version=\"3.0\">\n <Domain>\n"
                   "  <Grid Name=\"nscd\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
   auto item = [&](const char *indent, const std::string &dims, const char *type, int prec,
                   const std::string &path) {
-    std::fprintf(f, "%s<DataItem Dimensions=\"%s\" NumberType=\"%s\" Precision=\"%d\" Format=\"HDF\">%s:%s</DataItem>\n",
+    appendf(out, "%s<DataItem Dimensions=\"%s\" NumberType=\"%s\" Precision=\"%d\" Format=\"HDF\">%s:%s</DataItem>\n",
                  indent, dims.c_str(), type, prec, h5.c_str(), path.c_str());
   };
   const char *I6 = "      ";
   for (const Entry &e : steps_) {
     const std::string n = std::to_string(e.n_particles), m = std::to_string(e.n_contacts),
                       m2 = std::to_string(2 * e.n_contacts);
-    std::fprintf(f, "   <Grid Name=\"step%lld\" GridType=\"Collection\" CollectionType=\"Spatial\">\n"
+    appendf(out, "   <Grid Name=\"step%lld\" GridType=\"Collection\" CollectionType=\"Spatial\">\n"
                     "    <Time Value=\"%.17g\"/>\n", (long long)e.step, e.time);
     if (e.n_particles > 0) {
       const std::string pg = e.group + "/particles/";
-      std::fprintf(f, "    <Grid Name=\"particles\" GridType=\"Uniform\">\n"
+      appendf(out, "    <Grid Name=\"particles\" GridType=\"Uniform\">\n"
                       "     <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"%s\" NodesPerElement=\"1\">\n",
                    n.c_str());
       item(I6, n, "Int", 4, pg + "vertex");
-      std::fprintf(f, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
+      appendf(out, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
       item(I6, n + " 3", "Float", 8, pg + "x");
-      std::fprintf(f, "     </Geometry>\n");
+      appendf(out, "     </Geometry>\n");
       const struct { const char *name, *atype, *ds, *ntype; int prec; bool vec; } att[] = {
           {"radius", "Scalar", "radius", "Float", 8, false},
           {"velocity", "Vector", "v", "Float", 8, true},
@@ -563,42 +777,38 @@ PetscErrorCode SnapshotWriter::write_xdmf() const
           {"theta", "Scalar", "theta", "Float", 8, false},
           {"id", "Scalar", "id", "Int", 8, false}};
       for (const auto &a : att) {
-        std::fprintf(f, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Node\">\n", a.name, a.atype);
+        appendf(out, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Node\">\n", a.name, a.atype);
         item(I6, a.vec ? n + " 3" : n, a.ntype, a.prec, pg + a.ds);
-        std::fprintf(f, "     </Attribute>\n");
+        appendf(out, "     </Attribute>\n");
       }
-      std::fprintf(f, "    </Grid>\n");
+      appendf(out, "    </Grid>\n");
     }
     if (e.n_contacts > 0) {
       const std::string cg = e.group + "/contacts/";
-      std::fprintf(f, "    <Grid Name=\"contacts\" GridType=\"Uniform\">\n"
+      appendf(out, "    <Grid Name=\"contacts\" GridType=\"Uniform\">\n"
                       "     <Topology TopologyType=\"Polyline\" NumberOfElements=\"%s\" NodesPerElement=\"2\">\n",
                    m.c_str());
       item(I6, m + " 2", "Int", 4, cg + "connectivity");
-      std::fprintf(f, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
+      appendf(out, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
       item(I6, m2 + " 3", "Float", 8, cg + "points");
-      std::fprintf(f, "     </Geometry>\n");
+      appendf(out, "     </Geometry>\n");
       const struct { const char *name, *atype, *ds, *ntype; int prec; bool vec; } att[] = {
           {"fn", "Scalar", "fn", "Float", 8, false},
           {"force", "Vector", "force", "Float", 8, true},
           {"gap", "Scalar", "gap", "Float", 8, false},
           {"wall", "Scalar", "wall", "Int", 4, false}};
       for (const auto &a : att) {
-        std::fprintf(f, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Cell\">\n", a.name, a.atype);
+        appendf(out, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Cell\">\n", a.name, a.atype);
         item(I6, a.vec ? m + " 3" : m, a.ntype, a.prec, cg + a.ds);
-        std::fprintf(f, "     </Attribute>\n");
+        appendf(out, "     </Attribute>\n");
       }
-      std::fprintf(f, "    </Grid>\n");
+      appendf(out, "    </Grid>\n");
     }
-    std::fprintf(f, "   </Grid>\n");
+    appendf(out, "   </Grid>\n");
   }
-  std::fprintf(f, "  </Grid>\n </Domain>\n</Xdmf>\n");
-  const bool ok = std::fflush(f) == 0;
-  std::fclose(f);
-  PetscCheck(ok, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", tmp.c_str());
-  PetscCheck(std::rename(tmp.c_str(), xdmf_path_.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE,
-             "cannot rename %s to %s", tmp.c_str(), xdmf_path_.c_str());
-  PetscFunctionReturn(0);
+  appendf(out, "  </Grid>\n </Domain>\n</Xdmf>\n");
+  const std::string e = write_text_file(xdmf_path_, out);
+  return e.empty() ? e : "XDMF index: " + e;
 }
 
 // ---- restart ------------------------------------------------------------------------
@@ -652,14 +862,21 @@ PetscErrorCode snapshot_count(const std::string &path, MPI_Comm comm, PetscInt *
 }
 
 PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &scene, MPI_Comm comm,
-                             WarmStart *warm, SnapshotInfo *info)
+                             WarmStart *warm, SnapshotInfo *info, RestartState *rs)
 {
-  PetscMPIInt rank;
+  PetscMPIInt rank, size;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCallMPI(MPI_Comm_size(comm, &size));
   enum { W_AXIS, W_SIDE, W_POS, W_VN, W_VT, W_MASS, W_F, W_MU, W_LO, W_HI, W_N };
-  // header: time, dt, box[4], gx, gy, step, index, count, n, m, nw, periodic
-  double hdr[15] = {0};
+  // header: time, dt, box[4], gx, gy, step, index, count, n, m, nw, periodic, exact
+  double hdr[16] = {0};
+  // exact restart (rank 0): every rank's natives (records in memory order), memory, state
+  std::vector<double> xrec, xmem;
+  std::vector<std::uint64_t> xkey;
+  std::vector<unsigned char> xblob;
+  std::vector<int> xcount[3];
+  std::string why_not = "no RestartState asked for";
   std::vector<double> wrec;
   std::string wnames;  // names separated by '\0'
   std::vector<std::uint64_t> wkey;
@@ -693,15 +910,38 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
       hdr[14] = read_attr1(g, "periodic_x", scene.box.periodic_x ? 1 : 0);
 
       // particles
+      const std::string where = path + " snapshot " + names[idx];
+      auto bad = [&](const std::string &why) { return std::runtime_error(where + ": " + why); };
+      if (!has_link(g, "particles")) throw bad("no particles group");
       Hid pg(H5Gopen2(g, "particles", H5P_DEFAULT), "open particles");
       const hsize_t n = ds_rows(pg, "id");
+      if (n == 0) throw bad("has no particles");
+      if (has_attr(g, "n_particles") && (hsize_t)read_attr1(g, "n_particles", 0) != n)
+        throw bad("attribute n_particles " + std::to_string((long long)read_attr1(g, "n_particles", 0)) + " but " +
+                  std::to_string((unsigned long long)n) + " ids");
       std::vector<std::int64_t> id = read_ds<std::int64_t>(pg, "id", H5T_NATIVE_INT64, n);
       std::vector<double> x = read_dsd(pg, "x", n, 3), v = read_dsd(pg, "v", n, 3),
                           w = read_dsd(pg, "omega", n), th = read_dsd(pg, "theta", n),
                           r = read_dsd(pg, "radius", n), m = read_dsd(pg, "mass", n);
       auto opt = [&](const char *nm) { return has_link(pg, nm) ? read_dsd(pg, nm, n) : std::vector<double>(); };
       std::vector<double> I = opt("inertia"), im = opt("inv_mass"), ii = opt("inv_inertia");
+      std::vector<double> fe = has_link(pg, "external_force") ? read_dsd(pg, "external_force", n, 3) : std::vector<double>();
       const std::vector<size_t> o = sorted_order(n, [&](size_t a, size_t b) { return id[a] < id[b]; });
+      // The ids key the contacts (32 bits each, contact_key) and the warm start: each must
+      // be a distinct value in [0, 2^31).
+      for (size_t k = 0; k < n; ++k) {
+        const std::int64_t q = id[o[k]];
+        if (q < 0 || q > (std::int64_t)INT32_MAX)
+          throw bad("particle id " + std::to_string((long long)q) + " outside [0, 2^31 - 1] (the contact keys hold 32 bits)");
+        if (k > 0 && q == id[o[k - 1]]) throw bad("particle id " + std::to_string((long long)q) + " appears more than once");
+      }
+      for (size_t k = 0; k < n; ++k) {
+        const bool finite = std::isfinite(x[3 * k]) && std::isfinite(x[3 * k + 1]) && std::isfinite(v[3 * k]) &&
+                            std::isfinite(v[3 * k + 1]) && std::isfinite(w[k]) && std::isfinite(th[k]);
+        if (!finite) throw bad("particle " + std::to_string((long long)id[k]) + " has a non-finite position or velocity");
+        if (!(r[k] > 0) || !std::isfinite(r[k]) || !(m[k] > 0))
+          throw bad("particle " + std::to_string((long long)id[k]) + " has radius " + std::to_string(r[k]) + " and mass " + std::to_string(m[k]));
+      }
       p.resize((PetscInt)n);
       for (size_t k = 0; k < n; ++k) {
         const size_t s = o[k];
@@ -712,9 +952,84 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
         p.I[k] = I.empty() ? 0.5 * m[s] * r[s] * r[s] : I[s];
         p.inv_m[k] = im.empty() ? (m[s] > 0 && std::isfinite(m[s]) ? 1.0 / m[s] : 0.0) : im[s];
         p.inv_I[k] = ii.empty() ? (p.I[k] > 0 && std::isfinite(p.I[k]) ? 1.0 / p.I[k] : 0.0) : ii[s];
+        if (!fe.empty()) { p.fx[k] = fe[3 * s]; p.fy[k] = fe[3 * s + 1]; }
       }
       p.n_native = (PetscInt)n;
       hdr[11] = (double)n;
+
+      // The scene has walls (the scene options built them): the snapshot must have the same.
+      const size_t nw_file = has_link(g, "walls") ? [&]() {
+        Hid wg(H5Gopen2(g, "walls", H5P_DEFAULT), "open walls");
+        return (size_t)ds_rows(wg, "pos");
+      }() : 0;
+      if (!scene.walls.empty() && nw_file != scene.walls.size())
+        throw bad(nw_file == 0 ? "has no walls, but scene " + scene.name + " has " + std::to_string(scene.walls.size())
+                               : "has " + std::to_string(nw_file) + " walls, but scene " + scene.name + " has " +
+                                     std::to_string(scene.walls.size()));
+      if (has_attr(g, "n_walls") && (size_t)read_attr1(g, "n_walls", 0) != nw_file)
+        throw bad("attribute n_walls " + std::to_string((long long)read_attr1(g, "n_walls", 0)) + " but " +
+                  std::to_string(nw_file) + " walls");
+
+      // The exact restart state, when asked for and written on as many ranks.
+      if (rs) {
+        why_not.clear();
+        if (!has_link(g, "restart")) why_not = "the snapshot has no restart data";
+        else {
+          Hid rg(H5Gopen2(g, "restart", H5P_DEFAULT), "open restart");
+          const long long ranks = (long long)read_attr1(rg, "ranks", 0);
+          std::string part;
+          if (has_attr(rg, "partition")) {
+            Hid a(H5Aopen(rg, "partition", H5P_DEFAULT), "open attribute partition");
+            Hid t(H5Aget_type(a), "get type of partition");
+            const size_t len = H5Tget_size(t);
+            std::vector<char> buf(len + 1, '\0');
+            check(H5Aread(a, t, buf.data()), "read attribute partition");
+            part = std::string(buf.data(), strnlen(buf.data(), len));
+          }
+          if (ranks != size) why_not = "it was written on " + std::to_string(ranks) + " rank(s)";
+          else if (part != rs->partition) why_not = "it was written with partition " + part;
+          else {
+            const hsize_t nr = (hsize_t)size;
+            std::vector<std::int64_t> ord = read_ds<std::int64_t>(rg, "order", H5T_NATIVE_INT64, n);
+            std::vector<std::int64_t> rc = read_ds<std::int64_t>(rg, "rank_count", H5T_NATIVE_INT64, nr);
+            std::vector<std::int64_t> mc = read_ds<std::int64_t>(rg, "memory_count", H5T_NATIVE_INT64, nr);
+            std::vector<std::int64_t> bc = read_ds<std::int64_t>(rg, "decomposition_count", H5T_NATIVE_INT64, nr);
+            const hsize_t nm = ds_rows(rg, "memory_key");
+            xkey = read_ds<std::uint64_t>(rg, "memory_key", H5T_NATIVE_UINT64, nm);
+            xmem = read_dsd(rg, "memory_impulse", nm, 3);
+            xblob = read_ds<unsigned char>(rg, "decomposition", H5T_NATIVE_UCHAR, ds_rows(rg, "decomposition"));
+            long long sn = 0, sm = 0, sb = 0;
+            for (int q = 0; q < size; ++q) {
+              if (rc[q] < 0 || mc[q] < 0 || bc[q] < 0) throw bad("restart: negative count");
+              sn += rc[q]; sm += mc[q]; sb += bc[q];
+              xcount[0].push_back((int)rc[q] * P_N);
+              xcount[1].push_back((int)mc[q]);
+              xcount[2].push_back((int)bc[q]);
+            }
+            if (sn != (long long)n || sm != (long long)nm || sb != (long long)xblob.size())
+              throw bad("restart: the per-rank counts do not add up");
+            for (double q : xmem)
+              if (!std::isfinite(q)) throw bad("restart: a non-finite warm-start impulse");
+            // order: every id once (p is sorted by id)
+            std::vector<char> seen(n, 0);
+            xrec.resize(n * P_N);
+            for (size_t k = 0; k < n; ++k) {
+              auto it = std::lower_bound(p.gid.begin(), p.gid.begin() + (PetscInt)n, (PetscInt)ord[k]);
+              if (ord[k] < 0 || ord[k] > (std::int64_t)INT32_MAX || it == p.gid.begin() + (PetscInt)n || *it != (PetscInt)ord[k] ||
+                  seen[it - p.gid.begin()])
+                throw bad("restart: order is not a permutation of the particle ids");
+              const PetscInt i = (PetscInt)(it - p.gid.begin());
+              seen[i] = 1;
+              double *q = &xrec[k * P_N];
+              q[P_ID] = (double)p.gid[i];
+              q[P_X] = p.x[i]; q[P_Y] = p.y[i]; q[P_VX] = p.vx[i]; q[P_VY] = p.vy[i]; q[P_W] = p.w[i];
+              q[P_TH] = p.theta[i]; q[P_R] = p.r[i]; q[P_M] = p.m[i]; q[P_I] = p.I[i];
+              q[P_IM] = p.inv_m[i]; q[P_II] = p.inv_I[i]; q[P_FX] = p.fx[i]; q[P_FY] = p.fy[i];
+            }
+            hdr[15] = 1;
+          }
+        }
+      }
 
       // walls
       if (has_link(g, "walls")) {
@@ -742,6 +1057,9 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
           for (size_t k = 0; k < nw; ++k) wn[k] = std::string(&buf[k * len], strnlen(&buf[k * len], len));
         }
         for (size_t k = 0; k < nw; ++k) {
+          if (!std::isfinite(pos[k]) || !std::isfinite(vn[k]) || !std::isfinite(vt[k]) || !std::isfinite(f[k]) ||
+              !(mu[k] >= 0) || !std::isfinite(mu[k]) || (axis[k] != 0 && axis[k] != 1) || (side[k] != 1 && side[k] != -1))
+            throw bad("wall " + std::to_string(k) + " has a non-finite or invalid value");
           const double rec[W_N] = {(double)axis[k], (double)side[k], pos[k], vn[k], vt[k],
                                    mass[k], f[k], mu[k], lo[k], hi[k]};
           wrec.insert(wrec.end(), rec, rec + W_N);
@@ -757,6 +1075,8 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
         const hsize_t m = ds_rows(cg, "key");
         std::vector<std::uint64_t> key = read_ds<std::uint64_t>(cg, "key", H5T_NATIVE_UINT64, m);
         std::vector<double> rn = read_dsd(cg, "rn", m), rt = read_dsd(cg, "rt", m);
+        for (size_t k = 0; k < m; ++k)
+          if (!std::isfinite(rn[k]) || !std::isfinite(rt[k])) throw bad("a contact impulse is not finite");
         const std::vector<size_t> o = sorted_order(m, [&](size_t a, size_t b) { return key[a] < key[b]; });
         wkey.resize(m);
         wr.resize(2 * m);
@@ -772,8 +1092,67 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
       p.clear();
     }
   }
-  PetscCall(bcast_error(err, comm, rank));
-  PetscCallMPI(MPI_Bcast(hdr, 15, MPI_DOUBLE, 0, comm));
+  PetscCall(bcast_error(err, comm, rank, PETSC_ERR_FILE_READ));
+  PetscCallMPI(MPI_Bcast(hdr, 16, MPI_DOUBLE, 0, comm));
+  if (rs) {
+    int len = (int)why_not.size();
+    PetscCallMPI(MPI_Bcast(&len, 1, MPI_INT, 0, comm));
+    why_not.resize((size_t)len);
+    if (len > 0) PetscCallMPI(MPI_Bcast(&why_not[0], len, MPI_CHAR, 0, comm));
+    rs->exact = hdr[15] != 0;
+    rs->why_not = rs->exact ? std::string() : why_not;
+    rs->memory_in = ImpulseMemory();
+    rs->decomposition.clear();
+  }
+  if (rs && rs->exact) {
+    // Every rank gets its natives in their order, its memory and its decomposition state.
+    auto scatter = [&](const void *all, std::vector<int> &count, MPI_Datatype type, int unit, void *mine, int *n_mine) -> PetscErrorCode {
+      PetscFunctionBeginUser;
+      std::vector<int> c(size), d(size, 0);
+      if (rank == 0)
+        for (int q = 0; q < size; ++q) {
+          c[q] = count[q] * unit;
+          if (q) d[q] = d[q - 1] + c[q - 1];
+        }
+      int mine_n = 0;
+      PetscCallMPI(MPI_Scatter(c.data(), 1, MPI_INT, &mine_n, 1, MPI_INT, 0, comm));
+      *n_mine = mine_n;
+      if (mine) PetscCallMPI(MPI_Scatterv(all, c.data(), d.data(), type, mine, mine_n, type, 0, comm));
+      PetscFunctionReturn(0);
+    };
+    int nrec = 0, nmem = 0, nblob = 0;
+    std::vector<int> ones;
+    PetscCall(scatter(nullptr, xcount[0], MPI_DOUBLE, 1, nullptr, &nrec));
+    PetscCall(scatter(nullptr, xcount[1], MPI_UINT64_T, 1, nullptr, &nmem));
+    PetscCall(scatter(nullptr, xcount[2], MPI_UNSIGNED_CHAR, 1, nullptr, &nblob));
+    std::vector<double> rec((size_t)nrec), mr(3 * (size_t)nmem);
+    ImpulseMemory &mem = rs->memory_in;
+    mem.key.resize((size_t)nmem);
+    rs->decomposition.resize((size_t)nblob);
+    PetscCall(scatter(xrec.data(), xcount[0], MPI_DOUBLE, 1, rec.data(), &nrec));
+    PetscCall(scatter(xkey.data(), xcount[1], MPI_UINT64_T, 1, mem.key.data(), &nmem));
+    PetscCall(scatter(xmem.data(), xcount[1], MPI_DOUBLE, 3, mr.data(), &nmem));
+    PetscCall(scatter(xblob.data(), xcount[2], MPI_UNSIGNED_CHAR, 1, rs->decomposition.data(), &nblob));
+    mem.rn.resize(mem.key.size());
+    mem.rt.resize(mem.key.size());
+    mem.tr.resize(mem.key.size());
+    for (size_t e = 0; e < mem.key.size(); ++e) {
+      mem.rn[e] = mr[3 * e];
+      mem.rt[e] = mr[3 * e + 1];
+      mem.tr[e] = mr[3 * e + 2];
+    }
+    const PetscInt nl = (PetscInt)(rec.size() / P_N);
+    p.clear();
+    p.resize(nl);
+    for (PetscInt k = 0; k < nl; ++k) {
+      const double *q = &rec[(size_t)k * P_N];
+      p.gid[k] = (PetscInt)q[P_ID];
+      p.x[k] = q[P_X]; p.y[k] = q[P_Y]; p.vx[k] = q[P_VX]; p.vy[k] = q[P_VY]; p.w[k] = q[P_W];
+      p.theta[k] = q[P_TH]; p.r[k] = q[P_R]; p.m[k] = q[P_M]; p.I[k] = q[P_I];
+      p.inv_m[k] = q[P_IM]; p.inv_I[k] = q[P_II]; p.fx[k] = q[P_FX]; p.fy[k] = q[P_FY];
+    }
+    p.n_native = nl;
+  }
   const PetscInt nw = (PetscInt)hdr[13];
   wrec.resize((size_t)nw * W_N);
   PetscCallMPI(MPI_Bcast(wrec.data(), (int)wrec.size(), MPI_DOUBLE, 0, comm));

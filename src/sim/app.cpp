@@ -1,5 +1,6 @@
 // App frame (app.hpp).
 #include "nscd/app.hpp"
+#include "nscd/io.hpp"
 
 namespace nscd {
 
@@ -8,6 +9,9 @@ int RunApp(int argc, char **argv, const char *help, const char *app, PetscErrorC
   PetscErrorCode ierr = PetscInitialize(&argc, &argv, nullptr, help);
   if (ierr) return (int)ierr;
   PetscPushErrorHandler(PetscReturnErrorHandler, nullptr);
+  // A failing HDF5 call would print its whole error stack (dozens of HDF5-DIAG lines);
+  // the I/O code reports one line with the innermost HDF5 message instead.
+  hdf5_errors_quiet();
   ierr = body();
   if (ierr) {
     const char *text = nullptr;
