@@ -23,14 +23,14 @@ static const char help[] =
 // seconds_min: the same mean of the per-step minimum of the sweep loop over ranks (the
 // sweep imbalance between ranks is seconds / seconds_min). Speedup S = T_1 / T_Np and efficiency S / Np follow from
 // two runs (runs/bench/efficiency.py).
-#include "nscd/options.hpp"
-#include "nscd/version.hpp"
-#include "nscd/app.hpp"
-#include "nscd/distribute.hpp"
-#include "nscd/detect.hpp"
-#include "nscd/io.hpp"
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/base/version.hpp"
+#include "nscd/app/app.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/io/io.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <cmath>
 #include <memory>

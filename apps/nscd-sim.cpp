@@ -15,15 +15,15 @@ static const char help[] =
 //   2. Build (or restart) the scene.
 //   3. Step; measure every -cd_measure_every steps; write snapshots.
 //   4. Write the summary; exit non-zero on a diverged solve when asked to.
-#include "nscd/options.hpp"
-#include "nscd/version.hpp"
-#include "nscd/io.hpp"
-#include "nscd/measure.hpp"
-#include "nscd/app.hpp"
-#include "nscd/distribute.hpp"
-#include "nscd/export.hpp"
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/base/version.hpp"
+#include "nscd/io/io.hpp"
+#include "nscd/measure/measure.hpp"
+#include "nscd/app/app.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/io/export.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <petscsys.h>
 

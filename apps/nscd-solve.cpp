@@ -24,11 +24,11 @@ static const char help[] =
 #include <string>
 #include <vector>
 
-#include "nscd/options.hpp"
-#include "nscd/app.hpp"
-#include "nscd/assembled.hpp"
-#include "nscd/fclib.hpp"
-#include "nscd/io.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/app/app.hpp"
+#include "nscd/ncp/assembled.hpp"
+#include "nscd/io/fclib.hpp"
+#include "nscd/io/io.hpp"
 
 namespace {
 

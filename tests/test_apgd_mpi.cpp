@@ -11,10 +11,10 @@
 //    one-rank iteration count;
 //  * rolling friction is rejected with an error.
 // All assertions are collective (nscd_test.hpp).
-#include "nscd/distribute.hpp"
-#include "nscd/export.hpp"
-#include "nscd/kernels.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/io/export.hpp"
+#include "nscd/ncp/kernels.hpp"
+#include "nscd/scenes/scenes.hpp"
 #include "nscd_test.hpp"
 
 #include <algorithm>

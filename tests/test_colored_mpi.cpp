@@ -3,8 +3,8 @@
 // tolerance does not grow with the rank count, unlike the hybrid nlgs of thesis 9.4.1.
 // Chain (Fig. 9.9a) and frictionless lattice (Fig. 9.9c): exact forces and sweep counts
 // within 2% of the one-rank count, on every rank count (ctest runs 1-4).
-#include "nscd/distribute.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/scenes/scenes.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>
@@ -39,9 +39,9 @@ PetscErrorCode Solve(const char *scene, PetscInt n, const char *solver, const ch
   PetscCall(sim.setup());
   std::unique_ptr<Distributed> dist;
   if (distributed) {
+    sim.solver.boundary_omega = 1.0;  // the thesis scheme: no relaxation of cross-rank contacts
     DecomposeOptions o;
     o.type = partition;
-    o.boundary_omega = 1.0;  // the thesis scheme: no relaxation of cross-rank contacts
     PetscCall(DistributedSetup(sim, o, &dist));
   }
   PetscCall(sim.solve_only());

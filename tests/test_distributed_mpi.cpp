@@ -7,9 +7,9 @@
 //    one-rank detection of the gathered configuration every step, and the trajectory
 //    follows the one-rank run (contact count per step, positions).
 // All assertions are collective (nscd_test.hpp).
-#include "nscd/distribute.hpp"
-#include "nscd/kernels.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/ncp/kernels.hpp"
+#include "nscd/scenes/scenes.hpp"
 #include "nscd_test.hpp"
 
 #include <algorithm>
@@ -441,9 +441,9 @@ TEST(Distributed, SweepsEqualBlockJacobiEmulation)
       sim.solver.check_interval = 1000;
       ASSERT_EQ(sim.setup(), 0);
       std::unique_ptr<Distributed> dist;
+      sim.solver.boundary_omega = omega_b;
       DecomposeOptions o;
       o.type = type;
-      o.boundary_omega = omega_b;
       ASSERT_EQ(DistributedSetup(sim, o, &dist), 0);
       ASSERT_EQ(sim.solve_only(), 0);
       std::vector<RowRec> mine, all;

@@ -1,10 +1,10 @@
 // Engine physics on one rank: the single-contact solve case by case against hand-derived
 // values, cell detection against brute force, the chain's exact forces, the lattice's
 // exact forces, momentum conservation of a free cluster, every scene running.
-#include "nscd/detect.hpp"
-#include "nscd/local2d.hpp"
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/ncp/local2d.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 #include "nscd_test.hpp"
 
 #include <algorithm>

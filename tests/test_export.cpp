@@ -6,11 +6,11 @@
 //  * the natural-map error of R measured by assembled_error equals NcpProblem::residual's;
 //  * the exported problem, in memory and read back from the FCLIB file (with /solution/r =
 //    the impulses), is solved by the assembled nlgs to 1e-8 as nscd-solve does.
-#include "nscd/export.hpp"
-#include "nscd/fclib.hpp"
-#include "nscd/kernels.hpp"
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/io/export.hpp"
+#include "nscd/io/fclib.hpp"
+#include "nscd/ncp/kernels.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 #include "nscd_test.hpp"
 
 #include <unistd.h>

@@ -30,8 +30,8 @@
 #include <unistd.h>
 #include <vector>
 
-#include "nscd/assembled.hpp"
-#include "nscd/fclib.hpp"
+#include "nscd/ncp/assembled.hpp"
+#include "nscd/io/fclib.hpp"
 #include "nscd_test.hpp"
 
 namespace {

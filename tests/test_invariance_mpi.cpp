@@ -10,9 +10,9 @@
 // being the largest pairwise distance among the one-rank solves (seeds 1, 2, 3 and the
 // fixed sweep order); sigma_yy(y)/P per sample area in every bulk stripe of height 2 d
 // lies within 3% of 1 (no jump at the rank interfaces); and both criteria reject deliberately perturbed data, so they can fail.
-#include "nscd/distribute.hpp"
-#include "nscd/measure.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/measure/measure.hpp"
+#include "nscd/scenes/scenes.hpp"
 #include "nscd_test.hpp"
 
 #include <algorithm>

@@ -14,8 +14,8 @@
 #include <utility>
 #include <vector>
 
-#include "nscd/io.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/io/io.hpp"
+#include "nscd/scenes/scenes.hpp"
 #include "nscd_test.hpp"
 
 using namespace nscd;

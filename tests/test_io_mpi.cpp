@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "nscd/io.hpp"
+#include "nscd/io/io.hpp"
 #include "nscd_test.hpp"
 
 using namespace nscd;

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <random>
 
-#include "nscd/local3d.hpp"
+#include "nscd/ncp/local3d.hpp"
 
 namespace {
 

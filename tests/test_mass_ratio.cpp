@@ -4,9 +4,9 @@
 //  * packing: the relaxed packing still carries the confining pressure in the bulk and
 //    stays at rest when half of its disks are made 10^3 times heavier;
 //  * the option itself: the heavy share, the scaling of m and I, bad values rejected.
-#include "nscd/measure.hpp"
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/measure/measure.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>

@@ -3,7 +3,7 @@
 // wall forces, f(phi), P(N) and Z worked out by hand, the velocity profile of a rotating
 // disk, and the identity "stripe sums = global stress" on a random configuration.
 // The partition-independence tests are in test_measure_mpi.cpp.
-#include "nscd/measure.hpp"
+#include "nscd/measure/measure.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>

@@ -5,7 +5,7 @@
 // does. Every measurement on PETSC_COMM_WORLD must then equal the one-rank result of the
 // whole configuration. A second test splits the configuration into virtual ranks on
 // MPI_COMM_SELF and checks that the additive totals add up.
-#include "nscd/measure.hpp"
+#include "nscd/measure/measure.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>

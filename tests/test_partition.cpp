@@ -1,7 +1,7 @@
 // Decomposition tests: the ORB tree of thesis Fig. 9.5 and the load-balancing example of
 // 9.4.3, tiling and owner search for every Np up to 33, strips, and the contact-graph
 // partitioners (METIS, PETSc MatPartitioning) on a chain and a square packing.
-#include "nscd/partition.hpp"
+#include "nscd/decompose/partition.hpp"
 #include "nscd_test.hpp"
 
 #include <algorithm>

@@ -1,9 +1,9 @@
 // Scenes and whole-step physics on one rank: the static packing carries the confining
 // pressure (sigma_yy(y)/P = 1 in the bulk, thesis 9.5.4 / Fig. 9.11) with small
 // penetration; every registered scene runs a few steps with finite, bounded results.
-#include "nscd/measure.hpp"
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/measure/measure.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>

@@ -2,8 +2,8 @@
 // unstable iteration is reported as diverged, not converged; high friction keeps the
 // Coulomb cone; a tiny time step stays finite. One small dense packing is compressed once
 // and copied into every test.
-#include "nscd/scenes.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/scenes/scenes.hpp"
+#include "nscd/sim/sim.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>

@@ -12,8 +12,8 @@
 //    with natural-map error <= its tol and a converged status;
 //  * vi rejects particle friction, wall friction and rolling friction with PETSC_ERR_SUP.
 // All assertions are collective (nscd_test.hpp).
-#include "nscd/distribute.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/scenes/scenes.hpp"
 #include "nscd_test.hpp"
 
 #include <algorithm>

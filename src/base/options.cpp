@@ -1,5 +1,5 @@
 // Checked option readers and the unused-option report (options.hpp).
-#include "nscd/options.hpp"
+#include "nscd/base/options.hpp"
 
 #include <cerrno>
 #include <cmath>

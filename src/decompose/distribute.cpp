@@ -1,9 +1,9 @@
 // The distributed step (distribute.hpp): ghosts, contact ownership, PetscSF ghost
 // updates, migration and load balancing (thesis 9.4.1-9.4.3).
-#include "nscd/options.hpp"
-#include "nscd/distribute.hpp"
-#include "nscd/detect.hpp"
-#include "nscd/kernels.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/ncp/kernels.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -40,27 +40,23 @@ PetscErrorCode decompose_events(DecomposeEvents **ev)
   PetscFunctionReturn(0);
 }
 
-// Everything a particle carries when it is sent (ghost or migration).
+// Everything a particle carries when it is sent (ghost or migration): every field of the
+// particle table (scene.hpp), whose fields all have kSyncGhost and kSyncMigrate.
 struct PRec {
   std::int64_t gid;
   std::int64_t root;  // ghosts: the sender's compact root index in the particle SF
-  double v[13];
+  double v[kParticleFieldCount];
 };
-constexpr int kFields = 13;
 
 void pack(const Particles &p, PetscInt k, PRec &r)
 {
   r.gid = p.gid[k];
-  const double *src[kFields] = {&p.x[k], &p.y[k], &p.theta[k], &p.vx[k], &p.vy[k], &p.w[k], &p.r[k],
-                                &p.m[k], &p.I[k], &p.inv_m[k], &p.inv_I[k], &p.fx[k], &p.fy[k]};
-  for (int f = 0; f < kFields; ++f) r.v[f] = *src[f];
+  for (int f = 0; f < kParticleFieldCount; ++f) r.v[f] = (p.*kParticleFields[f].member)[k];
 }
 void unpack(const PRec &r, Particles &p, PetscInt k)
 {
   p.gid[k] = (PetscInt)r.gid;
-  double *dst[kFields] = {&p.x[k], &p.y[k], &p.theta[k], &p.vx[k], &p.vy[k], &p.w[k], &p.r[k],
-                          &p.m[k], &p.I[k], &p.inv_m[k], &p.inv_I[k], &p.fx[k], &p.fy[k]};
-  for (int f = 0; f < kFields; ++f) *dst[f] = r.v[f];
+  for (int f = 0; f < kParticleFieldCount; ++f) (p.*kParticleFields[f].member)[k] = r.v[f];
 }
 
 struct MemRec {
@@ -172,7 +168,6 @@ struct Distributed::Impl {
   PetscInt last_partition_step = 0;
   PartitionQuality quality;       // of the last graph partition
   double t_compute = 0;           // this rank's detection compute time of the step
-  const NcpProblem *relax_target = nullptr; // the problem whose sweeps get the boundary relaxation
   PetscInt pending_migrated = 0;
 
   ~Impl()
@@ -454,7 +449,7 @@ struct Distributed::Impl {
     own.native_pairs_owned = !geometric;
     own.owner = owner_cb;
     own.ctx = &ctx;
-    PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own));
+    PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own, &sim.detect_ws));
     own.ctx = nullptr;
     foreign_owner.swap(own.foreign_owner);
     PetscFunctionReturn(0);
@@ -1096,10 +1091,6 @@ PetscErrorCode Distributed::detect(Simulation &sim, double range, double cell, D
   if (s.has_rolling()) pp.tr.resize(pp.size(), 0.0);
   PetscCall(I.bcast_contacts(pp, nullptr, false));
   PetscCall(PetscLogEventEnd(I.dev->warm, 0, 0, 0, 0));
-  {
-    const std::string &t = sim.solver.type;
-    I.relax_target = (t == "nlgs" || t == "jacobi" || t == "mixed") ? &sim.problem : nullptr;
-  }
   // Statistics.
   {
     const PetscInt own = sim.contacts.n_owned(), nf = pp.size() - pp.n_owned;
@@ -1141,12 +1132,11 @@ void Distributed::neighbor_ranks(std::vector<int> *ranks) const
   ranks->erase(std::unique(ranks->begin(), ranks->end()), ranks->end());
 }
 
-PetscErrorCode Distributed::exchange(NcpProblem &P)
+PetscErrorCode Distributed::exchange(NcpProblem &P, double boundary_omega)
 {
   PetscFunctionBeginUser;
-  // The relaxation belongs to the sweep solvers on the assembled problem; for anything
-  // else (e.g. apgd, or a work copy of the problem) exchange() only refreshes.
-  if (opt_.boundary_omega != 1.0 && &P == impl_->relax_target) impl_->relax_boundary(P.c->pp, P.body.data(), opt_.boundary_omega);
+  // The relaxation factor is the sweep solver's (Exchanger::exchange); 1: refresh only.
+  if (boundary_omega != 1.0) impl_->relax_boundary(P.c->pp, P.body.data(), boundary_omega);
   PetscCall(impl_->bcast_contacts(P.c->pp, P.body.data(), true));
   PetscCall(impl_->bcast_ghosts(P));
   PetscFunctionReturn(0);
@@ -1240,7 +1230,6 @@ PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o)
   PetscCall(NscdOptionsReal("-cd_boundary_width", "Boundary width over r_max (thesis Eq. 9.4: 2.2)", "DistributedSetup", o->width_factor, &o->width_factor, &set));
   PetscCall(NscdOptionsReal("-cd_lb_threshold", "ORB load balancing threshold sigma_T* (Eq. 9.5; < 0: off). On measured times (the default) runs on several ranks are not bitwise reproducible; -cd_lb_by_contacts or < 0 makes them so", "DistributedSetup", o->lb_threshold, &o->lb_threshold, &set));
   PetscCall(NscdOptionsReal("-cd_lb_relax", "Fraction of the way to the balanced cut moved per balance (1: thesis)", "DistributedSetup", o->lb_relax, &o->lb_relax, &set));
-  PetscCall(NscdOptionsReal("-cd_boundary_omega", "Relaxation of the cross-rank contacts after every sweep (1: thesis)", "DistributedSetup", o->boundary_omega, &o->boundary_omega, &set));
   PetscCall(PetscOptionsBool("-cd_lb_by_contacts", "Balance the owned contact count instead of the measured time", "DistributedSetup", o->lb_by_contacts, &o->lb_by_contacts, &set));
   PetscCall(NscdOptionsInt("-cd_lb_interval", "Steps between load-balance tests", "DistributedSetup", o->lb_interval, &o->lb_interval, &set));
   PetscCall(NscdOptionsReal("-cd_repartition_imbalance", "Graph types: repartition when max/mean owned contacts exceeds this", "DistributedSetup", o->repartition_imbalance, &o->repartition_imbalance, &set));
@@ -1252,7 +1241,6 @@ PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o)
   PetscCall(PetscFunctionListDestroy(&list));
   o->type = type;
   PetscCheck(o->width_factor >= 2.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_boundary_width %g must be >= 2", o->width_factor);
-  PetscCheck(o->boundary_omega > 0 && o->boundary_omega <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_boundary_omega %g must lie in (0, 1]", o->boundary_omega);
   PetscCheck(o->lb_relax > 0 && o->lb_relax <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_lb_relax %g must lie in (0, 1]", o->lb_relax);
   PetscCheck(o->lb_interval >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_lb_interval must be >= 1");
   PetscCheck(o->repartition_imbalance >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_repartition_imbalance %g must be >= 1", o->repartition_imbalance);

@@ -9,7 +9,7 @@
 // A body with k contacts couples them all (a k-clique); walls are global bodies and do
 // not couple their contacts, and very high-degree bodies are linked as a ring to keep the
 // graph O(contacts).
-#include "nscd/partition.hpp"
+#include "nscd/decompose/partition.hpp"
 
 #include <metis.h>
 #include <petscmat.h>

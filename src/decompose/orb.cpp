@@ -8,7 +8,7 @@
 // short as possible) at the cell line nearest to its share of the area; the share is
 // (leaves left)/(leaves) at first and nu_j/(nu_j + nu_k) after load balancing.
 // Boundaries stay on the global cell grid because the cell size is the boundary width.
-#include "nscd/partition.hpp"
+#include "nscd/decompose/partition.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -1,7 +1,7 @@
 // Strips: the simplest geometric decomposition, np slabs along the longest axis bounded by
 // cell lines. A baseline for ORB (thesis 9.4.2): its boundaries are longer (a slab has
 // two full-length walls), so its boundary-contact fraction p is larger for large Np.
-#include "nscd/partition.hpp"
+#include "nscd/decompose/partition.hpp"
 
 #include <algorithm>
 #include <cmath>

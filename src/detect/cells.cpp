@@ -1,6 +1,6 @@
 // Cell-method contact detection (detect.hpp).
-#include "nscd/detect.hpp"
-#include "nscd/radix.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/base/radix.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -169,7 +169,8 @@ void bin_by_cell(const Scene &s, const Grid &g, PetscInt n, std::vector<PetscInt
 namespace {
 
 template <class Sink>
-PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o, double range, DetectStats *st, Sink &sink)
+PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o, double range, DetectStats *st, Sink &sink,
+                            DetectWorkspace *ws_in)
 {
   PetscFunctionBeginUser;
   const Particles &p = s.p;
@@ -182,9 +183,11 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
   PetscInt tested = 0;
   if (n > 0) {
     Grid g = make_grid(s, cell);
-    // Cell lists in buffers kept between calls (fresh pages every step cost page faults).
-    static std::vector<PetscInt> start, idx, cellof, fill;
-    bin_by_cell(s, g, n, cellof, start, idx, fill);
+    // Cell lists in the owner's buffers, kept between calls (DetectWorkspace).
+    DetectWorkspace local;
+    DetectWorkspace &ws = ws_in ? *ws_in : local;
+    std::vector<PetscInt> &start = ws.start, &idx = ws.idx;
+    bin_by_cell(s, g, n, ws.cellof, start, idx, ws.fill);
     // Room for 3 contacts per particle, with headroom: a capacity of exactly 3 n would be
     // reallocated (and its pages faulted in again) whenever n grows by one.
     const size_t need = 3 * (size_t)n;
@@ -238,11 +241,11 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
 } // namespace
 
 PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                               DetectStats *st)
+                               DetectStats *st, DetectWorkspace *ws)
 {
   PetscFunctionBeginUser;
   AllSink sink{c.pp};
-  PetscCall(detect_pairs(s, c, o, range, st, sink));
+  PetscCall(detect_pairs(s, c, o, range, st, sink, ws));
   detect_walls(s, range, c.pw, s.p.size());
   c.pp.n_owned = c.pp.size();
   c.pw.n_owned = c.pw.size();
@@ -250,7 +253,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
 }
 
 PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                                     DetectStats *st, PairOwnership &own)
+                                     DetectStats *st, PairOwnership &own, DetectWorkspace *ws)
 {
   PetscFunctionBeginUser;
   PetscCheck(own.owner, PETSC_COMM_SELF, PETSC_ERR_ARG_NULL, "detect_contacts_owned without an owner function");
@@ -258,7 +261,7 @@ PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOp
   own.boundary_rows.clear();
   own.foreign.clear();
   OwnSink sink{c.pp, own};
-  PetscCall(detect_pairs(s, c, o, range, st, sink));
+  PetscCall(detect_pairs(s, c, o, range, st, sink, ws));
   ContactList &pp = c.pp, &f = own.foreign;
   pp.n_owned = pp.size();
   pp.row.insert(pp.row.end(), f.row.begin(), f.row.end());

@@ -1,6 +1,6 @@
 // FCLIB HDF5 reader and writer (fclib.hpp), plain HDF5 C API.
-#include "nscd/fclib.hpp"
-#include "nscd/io.hpp"
+#include "nscd/io/fclib.hpp"
+#include "nscd/io/io.hpp"
 
 #include <hdf5.h>
 
@@ -369,6 +369,19 @@ std::string fclib_write_local(const std::string &path, const FclibLocal &p, cons
   file.id = -1;
   if (H5Fclose(id) < 0) return path + ": cannot flush and close the file" + h5_why();
   return "";
+}
+
+PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition, AssembledProblem *P)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  CsrMatrix A;
+  const bool ok = rank == 0 && p && fclib_check(*p).empty();
+  if (ok) A = fclib_to_csr(p->W);
+  PetscCall(assembled_from_csr(comm, ok ? p->spacedim : 0, ok ? &A : nullptr, ok ? p->q.data() : nullptr, ok ? p->mu.data() : nullptr,
+                               partition, P));
+  PetscFunctionReturn(0);
 }
 
 } // namespace nscd

@@ -1,5 +1,5 @@
 // CSV time series and JSON run summaries (io.hpp).
-#include "nscd/io.hpp"
+#include "nscd/io/io.hpp"
 
 #include <sys/stat.h>
 #include <unistd.h>

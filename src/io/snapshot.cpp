@@ -4,8 +4,8 @@
 // from there: simple, robust, independent of the rank count (sorted by id / key), and
 // fast enough up to ~1e6 disks. Rank 0's HDF5 errors are broadcast so that every rank
 // returns the same error code from a collective call.
-#include "nscd/version.hpp"
-#include "nscd/io.hpp"
+#include "nscd/base/version.hpp"
+#include "nscd/io/io.hpp"
 
 #include <hdf5.h>
 #include <fcntl.h>
@@ -15,6 +15,7 @@
 #include <cerrno>
 #include <cstdarg>
 #include <cmath>
+#include <map>
 #include <cstdio>
 #include <cstring>
 #include <numeric>
@@ -341,8 +342,30 @@ std::string basename_of(const std::string &path)
   return s == std::string::npos ? path : path.substr(s + 1);
 }
 
-// Per-particle record gathered to rank 0.
-enum PF { P_ID, P_X, P_Y, P_VX, P_VY, P_W, P_TH, P_R, P_M, P_I, P_IM, P_II, P_FX, P_FY, P_N };
+// Per-particle record gathered to rank 0: the global id, then every field of the particle
+// table (scene.hpp) in its order.
+constexpr int P_ID = 0, P_N = 1 + kParticleFieldCount;
+inline void pack_particle(const Particles &p, PetscInt i, double *q)
+{
+  q[P_ID] = (double)p.gid[i];
+  for (int f = 0; f < kParticleFieldCount; ++f) q[1 + f] = (p.*kParticleFields[f].member)[i];
+}
+inline void unpack_particle(const double *q, Particles &p, PetscInt k)
+{
+  p.gid[k] = (PetscInt)q[P_ID];
+  for (int f = 0; f < kParticleFieldCount; ++f) (p.*kParticleFields[f].member)[k] = q[1 + f];
+}
+// The snapshot datasets of the table, in its order: name, columns (1, or 3 for a vector).
+std::vector<std::pair<std::string, int>> particle_datasets()
+{
+  std::vector<std::pair<std::string, int>> d;
+  for (const ParticleField &f : kParticleFields) {
+    if (!(f.sync & kSyncSnapshot)) continue;
+    auto it = std::find_if(d.begin(), d.end(), [&](const std::pair<std::string, int> &e) { return e.first == f.dataset; });
+    if (it == d.end()) d.push_back({f.dataset, f.component >= 0 ? 3 : 1});
+  }
+  return d;
+}
 // Per-contact record (the key travels separately as uint64).
 enum CF { C_WALL, C_AX, C_AY, C_BX, C_BY, C_NX, C_NY, C_RN, C_RT, C_GAP, C_TR, C_N };
 
@@ -408,28 +431,22 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
     const std::vector<size_t> o =
         sorted_order(n, [&](size_t a, size_t b) { return prec[a * P_N + P_ID] < prec[b * P_N + P_ID]; });
     std::vector<std::int64_t> id(n);
-    std::vector<double> x(3 * n), v(3 * n), w(n), th(n), r(n), mass(n), I(n), im(n), ii(n), fe(3 * n);
-    for (size_t k = 0; k < n; ++k) {
-      const double *q = &prec[o[k] * P_N];
-      id[k] = (std::int64_t)q[P_ID];
-      x[3 * k] = q[P_X]; x[3 * k + 1] = q[P_Y]; x[3 * k + 2] = 0;
-      v[3 * k] = q[P_VX]; v[3 * k + 1] = q[P_VY]; v[3 * k + 2] = 0;
-      w[k] = q[P_W]; th[k] = q[P_TH]; r[k] = q[P_R]; mass[k] = q[P_M]; I[k] = q[P_I];
-      im[k] = q[P_IM]; ii[k] = q[P_II];
-      fe[3 * k] = q[P_FX]; fe[3 * k + 1] = q[P_FY]; fe[3 * k + 2] = 0;
-    }
+    for (size_t k = 0; k < n; ++k) id[k] = (std::int64_t)prec[o[k] * P_N + P_ID];
     Hid pg = make_group(g, "particles");
     write_ds(pg, "id", H5T_NATIVE_INT64, id.data(), n);
-    write_ds(pg, "x", x, 3);
-    write_ds(pg, "v", v, 3);
-    write_ds(pg, "omega", w);
-    write_ds(pg, "theta", th);
-    write_ds(pg, "radius", r);
-    write_ds(pg, "mass", mass);
-    write_ds(pg, "inertia", I);
-    write_ds(pg, "inv_mass", im);
-    write_ds(pg, "inv_inertia", ii);
-    write_ds(pg, "external_force", fe, 3);
+    // One dataset per entry of the particle table (scene.hpp); vectors have a zero z.
+    for (const auto &ds : particle_datasets()) {
+      const int cols = ds.second;
+      std::vector<double> a(cols * n, 0.0);
+      for (int f = 0; f < kParticleFieldCount; ++f) {
+        const ParticleField &pf = kParticleFields[f];
+        if (!(pf.sync & kSyncSnapshot) || ds.first != pf.dataset) continue;
+        const int c = pf.component >= 0 ? pf.component : 0;
+        for (size_t k = 0; k < n; ++k) a[cols * k + c] = prec[o[k] * P_N + 1 + f];
+      }
+      if (cols == 1) write_ds(pg, ds.first.c_str(), a);
+      else write_ds(pg, ds.first.c_str(), a, cols);
+    }
     std::vector<std::int32_t> vertex(n);  // the Polyvertex connectivity (XDMF needs it for cells)
     std::iota(vertex.begin(), vertex.end(), 0);
     write_ds(pg, "vertex", H5T_NATIVE_INT32, vertex.data(), n);
@@ -595,12 +612,7 @@ PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm
   const Particles &p = s.p;
   std::vector<double> prec((size_t)p.n_native * P_N);
   for (PetscInt i = 0; i < p.n_native; ++i) {
-    double *q = &prec[(size_t)i * P_N];
-    q[P_ID] = (double)p.gid[i];
-    q[P_X] = p.x[i]; q[P_Y] = p.y[i]; q[P_VX] = p.vx[i]; q[P_VY] = p.vy[i]; q[P_W] = p.w[i];
-    q[P_TH] = p.theta[i]; q[P_R] = p.r[i]; q[P_M] = p.m[i]; q[P_I] = p.I[i];
-    q[P_IM] = p.inv_m[i]; q[P_II] = p.inv_I[i];
-    q[P_FX] = p.fx[i]; q[P_FY] = p.fy[i];
+    pack_particle(p, i, &prec[(size_t)i * P_N]);
   }
   for (PetscInt a = 0; a < c.pw.n_owned; ++a)
     PetscCheck(c.pw.row[a].j >= 0 && c.pw.row[a].j < (PetscInt)s.walls.size(), PETSC_COMM_SELF,
@@ -920,12 +932,32 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
         throw bad("attribute n_particles " + std::to_string((long long)read_attr1(g, "n_particles", 0)) + " but " +
                   std::to_string((unsigned long long)n) + " ids");
       std::vector<std::int64_t> id = read_ds<std::int64_t>(pg, "id", H5T_NATIVE_INT64, n);
-      std::vector<double> x = read_dsd(pg, "x", n, 3), v = read_dsd(pg, "v", n, 3),
-                          w = read_dsd(pg, "omega", n), th = read_dsd(pg, "theta", n),
-                          r = read_dsd(pg, "radius", n), m = read_dsd(pg, "mass", n);
-      auto opt = [&](const char *nm) { return has_link(pg, nm) ? read_dsd(pg, nm, n) : std::vector<double>(); };
-      std::vector<double> I = opt("inertia"), im = opt("inv_mass"), ii = opt("inv_inertia");
-      std::vector<double> fe = has_link(pg, "external_force") ? read_dsd(pg, "external_force", n, 3) : std::vector<double>();
+      // Every dataset of the particle table (scene.hpp); those of kSyncDerived fields may be
+      // missing (older files) and are derived below.
+      std::map<std::string, std::vector<double>> dsv;
+      for (const auto &ds : particle_datasets()) {
+        if (has_link(pg, ds.first.c_str())) dsv[ds.first] = read_dsd(pg, ds.first.c_str(), n, ds.second == 1 ? 0 : ds.second);
+        else {
+          bool derived = true;
+          for (const ParticleField &f : kParticleFields)
+            if (ds.first == f.dataset && !(f.sync & kSyncDerived)) derived = false;
+          if (!derived) throw bad("has no particles/" + ds.first + " dataset");
+        }
+      }
+      // field f of the particle at file row s (NaN: absent).
+      auto field = [&](int f, size_t s) -> double {
+        const ParticleField &pf = kParticleFields[f];
+        auto it = dsv.find(pf.dataset);
+        if (it == dsv.end()) return NAN;
+        return pf.component >= 0 ? it->second[3 * s + pf.component] : it->second[s];
+      };
+      auto fidx = [](const char *name) {
+        for (int f = 0; f < kParticleFieldCount; ++f)
+          if (!std::strcmp(kParticleFields[f].name, name)) return f;
+        return -1;
+      };
+      const int fX = fidx("x"), fY = fidx("y"), fVX = fidx("vx"), fVY = fidx("vy"), fW = fidx("w"), fTH = fidx("theta"),
+                fR = fidx("r"), fM = fidx("m"), fI = fidx("I"), fIM = fidx("inv_m"), fII = fidx("inv_I");
       const std::vector<size_t> o = sorted_order(n, [&](size_t a, size_t b) { return id[a] < id[b]; });
       // The ids key the contacts (32 bits each, contact_key) and the warm start: each must
       // be a distinct value in [0, 2^31).
@@ -936,23 +968,26 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
         if (k > 0 && q == id[o[k - 1]]) throw bad("particle id " + std::to_string((long long)q) + " appears more than once");
       }
       for (size_t k = 0; k < n; ++k) {
-        const bool finite = std::isfinite(x[3 * k]) && std::isfinite(x[3 * k + 1]) && std::isfinite(v[3 * k]) &&
-                            std::isfinite(v[3 * k + 1]) && std::isfinite(w[k]) && std::isfinite(th[k]);
+        bool finite = true;
+        for (int f : {fX, fY, fVX, fVY, fW, fTH}) finite = finite && std::isfinite(field(f, k));
         if (!finite) throw bad("particle " + std::to_string((long long)id[k]) + " has a non-finite position or velocity");
-        if (!(r[k] > 0) || !std::isfinite(r[k]) || !(m[k] > 0))
-          throw bad("particle " + std::to_string((long long)id[k]) + " has radius " + std::to_string(r[k]) + " and mass " + std::to_string(m[k]));
+        const double rk = field(fR, k), mk = field(fM, k);
+        if (!(rk > 0) || !std::isfinite(rk) || !(mk > 0))
+          throw bad("particle " + std::to_string((long long)id[k]) + " has radius " + std::to_string(rk) + " and mass " + std::to_string(mk));
       }
       p.resize((PetscInt)n);
       for (size_t k = 0; k < n; ++k) {
         const size_t s = o[k];
         p.gid[k] = (PetscInt)id[s];
-        p.x[k] = x[3 * s]; p.y[k] = x[3 * s + 1];
-        p.vx[k] = v[3 * s]; p.vy[k] = v[3 * s + 1];
-        p.w[k] = w[s]; p.theta[k] = th[s]; p.r[k] = r[s]; p.m[k] = m[s];
-        p.I[k] = I.empty() ? 0.5 * m[s] * r[s] * r[s] : I[s];
-        p.inv_m[k] = im.empty() ? (m[s] > 0 && std::isfinite(m[s]) ? 1.0 / m[s] : 0.0) : im[s];
-        p.inv_I[k] = ii.empty() ? (p.I[k] > 0 && std::isfinite(p.I[k]) ? 1.0 / p.I[k] : 0.0) : ii[s];
-        if (!fe.empty()) { p.fx[k] = fe[3 * s]; p.fy[k] = fe[3 * s + 1]; }
+        for (int f = 0; f < kParticleFieldCount; ++f) {
+          const double v = field(f, s);
+          (p.*kParticleFields[f].member)[k] = std::isnan(v) && (kParticleFields[f].sync & kSyncDerived) ? 0.0 : v;
+        }
+        // Derived when the file lacks them (older snapshots): I, 1/m, 1/I; forces 0.
+        const double m = p.m[k], r = p.r[k];
+        if (!dsv.count(kParticleFields[fI].dataset)) p.I[k] = 0.5 * m * r * r;
+        if (!dsv.count(kParticleFields[fIM].dataset)) p.inv_m[k] = m > 0 && std::isfinite(m) ? 1.0 / m : 0.0;
+        if (!dsv.count(kParticleFields[fII].dataset)) p.inv_I[k] = p.I[k] > 0 && std::isfinite(p.I[k]) ? 1.0 / p.I[k] : 0.0;
       }
       p.n_native = (PetscInt)n;
       hdr[11] = (double)n;
@@ -1020,11 +1055,7 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
                 throw bad("restart: order is not a permutation of the particle ids");
               const PetscInt i = (PetscInt)(it - p.gid.begin());
               seen[i] = 1;
-              double *q = &xrec[k * P_N];
-              q[P_ID] = (double)p.gid[i];
-              q[P_X] = p.x[i]; q[P_Y] = p.y[i]; q[P_VX] = p.vx[i]; q[P_VY] = p.vy[i]; q[P_W] = p.w[i];
-              q[P_TH] = p.theta[i]; q[P_R] = p.r[i]; q[P_M] = p.m[i]; q[P_I] = p.I[i];
-              q[P_IM] = p.inv_m[i]; q[P_II] = p.inv_I[i]; q[P_FX] = p.fx[i]; q[P_FY] = p.fy[i];
+              pack_particle(p, i, &xrec[k * P_N]);
             }
             hdr[15] = 1;
           }
@@ -1145,11 +1176,7 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
     p.clear();
     p.resize(nl);
     for (PetscInt k = 0; k < nl; ++k) {
-      const double *q = &rec[(size_t)k * P_N];
-      p.gid[k] = (PetscInt)q[P_ID];
-      p.x[k] = q[P_X]; p.y[k] = q[P_Y]; p.vx[k] = q[P_VX]; p.vy[k] = q[P_VY]; p.w[k] = q[P_W];
-      p.theta[k] = q[P_TH]; p.r[k] = q[P_R]; p.m[k] = q[P_M]; p.I[k] = q[P_I];
-      p.inv_m[k] = q[P_IM]; p.inv_I[k] = q[P_II]; p.fx[k] = q[P_FX]; p.fy[k] = q[P_FY];
+      unpack_particle(&rec[(size_t)k * P_N], p, k);
     }
     p.n_native = nl;
   }

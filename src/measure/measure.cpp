@@ -1,7 +1,7 @@
 // Measurements of thesis 5.4 (measure.hpp): stripe profiles (5.1, 5.2), stress (5.3-5.6),
 // wall forces (5.7-5.10) and the statistics of the contact network. Every total is a local
 // sum over native particles / owned rows followed by one MPI_Allreduce.
-#include "nscd/measure.hpp"
+#include "nscd/measure/measure.hpp"
 
 #include <algorithm>
 #include <cmath>

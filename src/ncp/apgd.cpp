@@ -28,7 +28,7 @@
 // -cd_divergence_factor over the minimum after 10 checks, is "diverged" (as in the shared
 // driver). Unless converged, the best checked iterate is returned. Rolling friction is not
 // supported (error).
-#include "nscd/kernels.hpp"
+#include "nscd/ncp/kernels.hpp"
 
 #include <petscsys.h>
 

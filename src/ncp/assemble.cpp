@@ -1,6 +1,6 @@
 // Assembly of the particle NCP (ncp.hpp): free velocities (thesis 4.1 with the walls'
 // anisotropic mass of 5.1), Delassus diagonal, gap term, q norm, warm start.
-#include "nscd/kernels.hpp"
+#include "nscd/ncp/kernels.hpp"
 
 #include <algorithm>
 #include <cmath>

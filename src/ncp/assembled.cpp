@@ -1,6 +1,6 @@
 // The assembled local problem and its solvers (assembled.hpp).
-#include "nscd/options.hpp"
-#include "nscd/assembled.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/ncp/assembled.hpp"
 
 #include <metis.h>
 #include <petscsnes.h>
@@ -11,8 +11,8 @@
 #include <limits>
 #include <numeric>
 
-#include "nscd/local2d.hpp"
-#include "nscd/local3d.hpp"
+#include "nscd/ncp/local2d.hpp"
+#include "nscd/ncp/local3d.hpp"
 
 namespace nscd {
 
@@ -69,8 +69,8 @@ inline void project(PetscInt d, double mu, double *r)
 // Construction, partition, gather
 // ---------------------------------------------------------------------------------------
 
-PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition,
-                                    AssembledProblem *P)
+PetscErrorCode assembled_from_csr(MPI_Comm comm, PetscInt dim, const CsrMatrix *W, const double *qin, const double *muin,
+                                  PetscBool partition, AssembledProblem *P)
 {
   PetscMPIInt rank, size;
   PetscFunctionBeginUser;
@@ -79,16 +79,13 @@ PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBoo
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscCallMPI(MPI_Comm_size(comm, &size));
   int hdr[3] = {0, 0, 0};  // ok, dim, contacts
-  CsrMatrix A;
-  if (rank == 0) {
-    const bool ok = p && fclib_check(*p).empty();
-    if (ok) {
-      A = fclib_to_csr(p->W);
-      hdr[0] = 1; hdr[1] = p->spacedim; hdr[2] = p->contacts();
-    }
+  static const CsrMatrix none;
+  const CsrMatrix &A = W ? *W : none;
+  if (rank == 0 && W && dim > 0 && W->m % dim == 0) {
+    hdr[0] = 1; hdr[1] = (int)dim; hdr[2] = W->m / (int)dim;
   }
   PetscCallMPI(MPI_Bcast(hdr, 3, MPI_INT, 0, comm));
-  PetscCheck(hdr[0] == 1, comm, PETSC_ERR_ARG_WRONG, "assembled_from_fclib: no consistent FCLIB problem on rank 0");
+  PetscCheck(hdr[0] == 1, comm, PETSC_ERR_ARG_WRONG, "assembled_from_csr: no consistent problem on rank 0");
   const PetscInt d = hdr[1], nc = hdr[2];
   // Naive distribution: contiguous blocks of contacts.
   const PetscInt cs = split_start(nc, size, rank), ce = split_start(nc, size, rank + 1);
@@ -118,9 +115,9 @@ PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBoo
                             MPI_INT, 0, comm));
   PetscCallMPI(MPI_Scatterv(A.val.data(), nnz_counts.data(), nnz_displs.data(), MPI_DOUBLE, val.data(), my_nnz,
                             MPI_DOUBLE, 0, comm));
-  PetscCallMPI(MPI_Scatterv(rank == 0 ? p->q.data() : nullptr, row_counts.data(), row_displs.data(), MPI_DOUBLE,
+  PetscCallMPI(MPI_Scatterv(rank == 0 ? qin : nullptr, row_counts.data(), row_displs.data(), MPI_DOUBLE,
                             q.data(), (int)nloc, MPI_DOUBLE, 0, comm));
-  PetscCallMPI(MPI_Scatterv(rank == 0 ? p->mu.data() : nullptr, c_counts.data(), c_displs.data(), MPI_DOUBLE,
+  PetscCallMPI(MPI_Scatterv(rank == 0 ? muin : nullptr, c_counts.data(), c_displs.data(), MPI_DOUBLE,
                             mu.data(), (int)(ce - cs), MPI_DOUBLE, 0, comm));
   std::vector<PetscInt> ia(nloc + 1, 0), ja(col.begin(), col.end());
   for (PetscInt r = 0; r < nloc; ++r) ia[r + 1] = ia[r] + rowlen[r];

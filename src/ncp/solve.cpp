@@ -12,8 +12,8 @@
 //        (src/ncp/vi.cpp; a reference: friction is rejected; Newton iterations as sweeps).
 // The sweep solvers share the single-contact solve, the convergence tests (natural-map
 // error, thesis criteria I and II) and the divergence detection of the driver loop below.
-#include "nscd/options.hpp"
-#include "nscd/kernels.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/ncp/kernels.hpp"
 
 #include <petsctime.h>
 
@@ -434,7 +434,7 @@ PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStat
       st->time_sweeps += t1 - t0;
       if (size > 1) {
         PetscCall(sync_walls(P));
-        if (P.exchanger) PetscCall(P.exchanger->exchange(P));
+        if (P.exchanger) PetscCall(P.exchanger->exchange(P, o.boundary_omega));
       }
     }
     st->contact_updates += n_owned_glob;
@@ -564,6 +564,7 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCall(NscdOptionsInt("-cd_min_sweeps", "Minimum sweeps per solve", "NcpSolve", o->min_sweeps, &o->min_sweeps, &set));
   PetscCall(NscdOptionsInt("-cd_check_interval", "Sweeps between natural-map error checks", "NcpSolve", o->check_interval, &o->check_interval, &set));
   PetscCall(NscdOptionsInt("-cd_block_size", "Contacts per block (order blocked)", "NcpSolve", o->block_size, &o->block_size, &set));
+  PetscCall(NscdOptionsReal("-cd_boundary_omega", "nlgs, jacobi, mixed: relaxation of the cross-rank contacts after every sweep (1: thesis)", "NcpSolve", o->boundary_omega, &o->boundary_omega, &set));
   PetscCall(NscdOptionsReal("-cd_parallel_fraction", "Share of contacts updated from old values (solver mixed)", "NcpSolve", o->parallel_fraction, &o->parallel_fraction, &set));
   PetscCall(PetscOptionsEnum("-cd_mixed_phase", "When the mixed update solves its parallel contacts: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolve", phases, phase, &phase, &set));
   PetscCall(PetscOptionsBool("-cd_mixed_redraw", "Draw the mixed update's parallel set anew every sweep (default: once per solve)", "NcpSolve", o->mixed_redraw, &o->mixed_redraw, &set));
@@ -593,6 +594,7 @@ PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
   PetscCheck(o->block_size >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_block_size must be >= 1");
   PetscCheck(o->apgd_power_its >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_power_its must be >= 1");
   PetscCheck(o->apgd_s_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_s_every must be >= 0");
+  PetscCheck(o->boundary_omega > 0 && o->boundary_omega <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_boundary_omega %g must lie in (0, 1]", o->boundary_omega);
   PetscCheck(o->parallel_fraction >= 0 && o->parallel_fraction <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_parallel_fraction %g must lie in [0, 1]", o->parallel_fraction);
   PetscFunctionReturn(0);
 }
@@ -604,8 +606,8 @@ PetscErrorCode SolverOptionsView(const SolverOptions &o)
   const char *kernels[] = {"auto", "branch", "clip"};
   PetscFunctionBeginUser;
   PetscCall(PetscPrintf(PETSC_COMM_WORLD,
-                        "  solver %s order %s kernel %s omega %g convergence %s tol %g alpha %g max_sweeps %" PetscInt_FMT " seed %llu\n",
-                        o.type.c_str(), orders[(int)o.order], kernels[(int)o.kernel], o.omega, convs[(int)o.convergence], o.tol, o.alpha,
+                        "  solver %s order %s kernel %s omega %g boundary_omega %g convergence %s tol %g alpha %g max_sweeps %" PetscInt_FMT " seed %llu\n",
+                        o.type.c_str(), orders[(int)o.order], kernels[(int)o.kernel], o.omega, o.boundary_omega, convs[(int)o.convergence], o.tol, o.alpha,
                         o.max_sweeps, (unsigned long long)o.seed));
   if (o.type == "mixed")
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  mixed: parallel_fraction %g phase %s redraw %s\n", o.parallel_fraction,

@@ -34,8 +34,8 @@
 //
 // Friction (mu_P > 0 or any wall with mu > 0) or rolling friction is rejected with
 // PETSC_ERR_SUP.
-#include "nscd/export.hpp"
-#include "nscd/kernels.hpp"
+#include "nscd/ncp/from_particles.hpp"
+#include "nscd/ncp/kernels.hpp"
 
 #include <petscsys.h>
 

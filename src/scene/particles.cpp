@@ -1,35 +1,48 @@
 // Struct-of-arrays particle storage (scene.hpp).
-#include "nscd/scene.hpp"
+#include "nscd/scene/scene.hpp"
 
 #include <algorithm>
 
 namespace nscd {
 
-#define NSCD_PARTICLE_FIELDS(X) X(x) X(y) X(theta) X(vx) X(vy) X(w) X(r) X(m) X(I) X(inv_m) X(inv_I) X(fx) X(fy)
+namespace {
+constexpr unsigned kAll = kSyncGhost | kSyncMigrate | kSyncSnapshot;
+constexpr unsigned kVel = kAll | kSyncSweep;
+} // namespace
+
+const ParticleField kParticleFields[kParticleFieldCount] = {
+  {"x", &Particles::x, kAll, "x", 0},
+  {"y", &Particles::y, kAll, "x", 1},
+  {"theta", &Particles::theta, kAll, "theta", -1},
+  {"vx", &Particles::vx, kVel, "v", 0},
+  {"vy", &Particles::vy, kVel, "v", 1},
+  {"w", &Particles::w, kVel, "omega", -1},
+  {"r", &Particles::r, kAll, "radius", -1},
+  {"m", &Particles::m, kAll, "mass", -1},
+  {"I", &Particles::I, kAll | kSyncDerived, "inertia", -1},
+  {"inv_m", &Particles::inv_m, kAll | kSyncDerived, "inv_mass", -1},
+  {"inv_I", &Particles::inv_I, kAll | kSyncDerived, "inv_inertia", -1},
+  {"fx", &Particles::fx, kAll | kSyncDerived, "external_force", 0},
+  {"fy", &Particles::fy, kAll | kSyncDerived, "external_force", 1},
+};
 
 void Particles::clear()
 {
   n_native = 0;
   gid.clear();
-#define X(f) f.clear();
-  NSCD_PARTICLE_FIELDS(X)
-#undef X
+  for (const ParticleField &f : kParticleFields) (this->*f.member).clear();
 }
 
 void Particles::reserve(PetscInt n)
 {
   gid.reserve(n);
-#define X(f) f.reserve(n);
-  NSCD_PARTICLE_FIELDS(X)
-#undef X
+  for (const ParticleField &f : kParticleFields) (this->*f.member).reserve(n);
 }
 
 void Particles::resize(PetscInt n)
 {
   gid.resize(n);
-#define X(f) f.resize(n);
-  NSCD_PARTICLE_FIELDS(X)
-#undef X
+  for (const ParticleField &f : kParticleFields) (this->*f.member).resize(n);
 }
 
 PetscInt Particles::add_disk(PetscInt id, double px, double py, double rad, double rho, double pvx,
@@ -48,9 +61,7 @@ PetscInt Particles::add_disk(PetscInt id, double px, double py, double rad, doub
 void Particles::copy(PetscInt dst, const Particles &from, PetscInt src)
 {
   gid[dst] = from.gid[src];
-#define X(f) f[dst] = from.f[src];
-  NSCD_PARTICLE_FIELDS(X)
-#undef X
+  for (const ParticleField &f : kParticleFields) (this->*f.member)[dst] = (from.*f.member)[src];
 }
 
 double Particles::max_radius() const { return r.empty() ? 0 : *std::max_element(r.begin(), r.end()); }

@@ -1,5 +1,5 @@
 // The time step (sim.hpp): detection, assembly, solve, semi-implicit Euler (thesis 4.1-4.2).
-#include "nscd/sim.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -63,7 +63,7 @@ PetscErrorCode Simulation::detect_and_assemble()
   if (decomposer) PetscCall(decomposer->detect(*this, range, cell, &ds));
   else {
     if (sort_interval > 0 && scene.step % sort_interval == 0) sort_particles_by_cell(scene, cell);
-    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds));
+    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds, &detect_ws));
     if (detect_opts.warm_start) memory.recall(contacts);
   }
   PetscCall(PetscLogEventEnd(ev_->detect, 0, 0, 0, 0));

@@ -3,10 +3,10 @@
 // world size, a simulation on one rank or distributed (SimRun), the natural-map error
 // of a problem's current impulses, and the relaxation and bulk stress of a static packing.
 #pragma once
-#include "nscd/distribute.hpp"
-#include "nscd/measure.hpp"
-#include "nscd/ncp.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/measure/measure.hpp"
+#include "nscd/ncp/ncp.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <gtest/gtest.h>
 #include <petscsys.h>

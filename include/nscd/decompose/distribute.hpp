@@ -36,8 +36,8 @@
 //   for (...) { PetscCall(sim.step()); const DecomposeStats &ds = dist->stats(); ... }
 // The Distributed object must outlive the steps (sim holds raw pointers to it).
 #pragma once
-#include "nscd/partition.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/decompose/partition.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <petscsf.h>
 
@@ -69,17 +69,6 @@ struct DecomposeOptions {
   // otherwise it is updated in parallel with both bodies, and dense packings cut along a
   // particle layer diverge (seen on the 2 x 2 ORB of a periodic shear cell).
   PetscBool strict_position = PETSC_FALSE;
-  // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
-  // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
-  // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
-  // block-Jacobi overshoot that makes dense packings diverge or stall: 200 disks on 4
-  // ranks diverged at 1.0 (a cut along a particle layer); a 1000-disk packing on 8 ORB
-  // ranks (p = 0.24) stalls at natural-map error 3e-3..8e-2 for 20 000 sweeps with 0.9
-  // and converges in 670 sweeps with 0.5 (one rank: 590). 0.5 costs +6% sweeps on the
-  // chain and +8% on the lattice at 4 ranks (docs/results.md). Applied by the sweep
-  // solvers (nlgs, jacobi, mixed) only: Exchanger::exchange() of any other solver just
-  // refreshes foreign rows and ghosts; `colored` needs none.
-  double boundary_omega = 0.5;
 };
 PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o);
 PetscErrorCode DecomposeOptionsView(const DecomposeOptions &o);
@@ -130,7 +119,7 @@ public:
   PetscErrorCode assembled(Simulation &sim) override;
   PetscErrorCode stepped(Simulation &sim) override;
   // Exchanger: the ghost update after every sweep.
-  PetscErrorCode exchange(NcpProblem &prob) override;
+  PetscErrorCode exchange(NcpProblem &prob, double boundary_omega) override;
   void neighbor_ranks(std::vector<int> *ranks) const override;
 
   const DecomposeStats &stats() const { return stats_; }

@@ -1,6 +1,6 @@
 // Scene builders and the scene registry (scenes.hpp).
-#include "nscd/options.hpp"
-#include "nscd/scenes.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/scenes/scenes.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -473,12 +473,13 @@ PetscErrorCode SceneTileX(const Scene &base, PetscInt copies, Scene *out)
   const double Lx = base.box.Lx();
   *out = base;
   out->p.clear();
-  out->p.reserve(p.size() * copies);
+  out->p.resize(p.size() * copies);
   for (PetscInt c = 0; c < copies; ++c)
     for (PetscInt k = 0; k < p.size(); ++k) {
-      const PetscInt q = out->p.add_disk(c * p.size() + k, p.x[k] + c * Lx, p.y[k], p.r[k], 1.0, p.vx[k], p.vy[k], p.w[k]);
-      out->p.m[q] = p.m[k]; out->p.I[q] = p.I[k]; out->p.inv_m[q] = p.inv_m[k]; out->p.inv_I[q] = p.inv_I[k];
-      out->p.fx[q] = p.fx[k]; out->p.fy[q] = p.fy[k]; out->p.theta[q] = p.theta[k];
+      const PetscInt q = c * p.size() + k;
+      out->p.copy(q, p, k);  // every field of the particle table (scene.hpp)
+      out->p.gid[q] = q;
+      out->p.x[q] = p.x[k] + c * Lx;
     }
   out->p.n_native = out->p.size();
   out->n_global = out->p.size();

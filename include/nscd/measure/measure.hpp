@@ -22,8 +22,8 @@
 //   native particle present locally.
 // * Cost: O(N + contacts) per call (a disk overlaps O(1) stripes when dy ~ d).
 #pragma once
-#include "nscd/contacts.hpp"
-#include "nscd/scene.hpp"
+#include "nscd/scene/contacts.hpp"
+#include "nscd/scene/scene.hpp"
 
 #include <vector>
 

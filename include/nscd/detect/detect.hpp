@@ -5,8 +5,8 @@
 // out in cell order (spatial locality for the sweep) with their persistent keys; the
 // previous step's impulses are carried over by key (warm start).
 #pragma once
-#include "nscd/contacts.hpp"
-#include "nscd/scene.hpp"
+#include "nscd/scene/contacts.hpp"
+#include "nscd/scene/scene.hpp"
 
 #include <cstdint>
 #include <vector>
@@ -44,6 +44,12 @@ private:
   bool store_from_recall(const Contacts &c, bool owned_only);
 };
 
+// The cell lists of one detection, kept by their owner between steps (fresh pages every
+// step cost page faults). A Simulation owns one; a null workspace means a temporary one.
+struct DetectWorkspace {
+  std::vector<PetscInt> start, idx, cellof, fill;
+};
+
 // Largest speed |v| + |w| r of the given particles, and of the walls.
 double max_speed(const Scene &s);
 
@@ -51,7 +57,7 @@ double max_speed(const Scene &s);
 // On return every contact is marked owned (n_owned = size); the decomposition may
 // reorder and mark ownership afterwards.
 PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                               DetectStats *st);
+                               DetectStats *st, DetectWorkspace *ws = nullptr);
 
 // Detection with the ownership of every row decided as it is found (the distributed step,
 // distribute.cpp): on return the pair rows [0, n_owned) are this rank's in detection order
@@ -76,7 +82,7 @@ struct PairOwnership {
   ContactList foreign;  // scratch (kept between steps)
 };
 PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                                     DetectStats *st, PairOwnership &own);
+                                     DetectStats *st, PairOwnership &own, DetectWorkspace *ws = nullptr);
 
 // Brute-force O(N^2) reference (tests).
 void detect_brute_force(const Scene &s, Contacts &c, double range);

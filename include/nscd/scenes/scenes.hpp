@@ -7,8 +7,8 @@
 //   gas      dilute gas compressed by the top wall to a dense packing (Fig. 9.1)
 //   piston   packing without top wall, under gravity, pushed up by the bottom wall (9.5.1)
 #pragma once
-#include "nscd/scene.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/scene/scene.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <petscsys.h>
 

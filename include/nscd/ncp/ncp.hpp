@@ -12,8 +12,8 @@
 // block-Jacobi across ranks: after each sweep an Exchanger refreshes foreign contacts
 // and ghost bodies, and the convergence test is one global reduction.
 #pragma once
-#include "nscd/contacts.hpp"
-#include "nscd/scene.hpp"
+#include "nscd/scene/contacts.hpp"
+#include "nscd/scene/scene.hpp"
 
 #include <petscsys.h>
 #include <petscvec.h>
@@ -76,6 +76,17 @@ struct SolverOptions {
   PetscInt min_sweeps = 1;
   PetscInt check_interval = 10; // sweeps between natural-map error evaluations
   PetscInt block_size = 1024;  // contacts per block (order blocked)
+  // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
+  // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
+  // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
+  // block-Jacobi overshoot that makes dense packings diverge or stall: 200 disks on 4
+  // ranks diverged at 1.0 (a cut along a particle layer); a 1000-disk packing on 8 ORB
+  // ranks (p = 0.24) stalls at natural-map error 3e-3..8e-2 for 20 000 sweeps with 0.9
+  // and converges in 670 sweeps with 0.5 (one rank: 590). 0.5 costs +6% sweeps on the
+  // chain and +8% on the lattice at 4 ranks (docs/results.md). An option of the sweep
+  // types: nlgs, jacobi and mixed hand it to Exchanger::exchange() after every sweep;
+  // every other solver (and `colored`, which needs none) passes 1.
+  double boundary_omega = 0.5;
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   MixedPhase mixed_phase = MixedPhase::Start;
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
@@ -112,7 +123,10 @@ public:
   virtual ~Exchanger() = default;
   // After a sweep: refresh foreign contacts' impulses, apply their velocity
   // contributions, refresh ghost bodies and walls.
-  virtual PetscErrorCode exchange(NcpProblem &prob) = 0;
+  // boundary_omega != 1: first relax the owned rows that other ranks hold as foreign rows,
+  // R <- R_old + omega (R_new - R_old) from their values at the last exchange (the
+  // sweep solvers' -cd_boundary_omega); the exchanger only moves data otherwise.
+  virtual PetscErrorCode exchange(NcpProblem &prob, double boundary_omega = 1.0) = 0;
   // The ranks whose contacts are coupled to this rank's (they share a body): used by
   // the colored solver. Default: unknown (empty).
   virtual void neighbor_ranks(std::vector<int> *ranks) const { ranks->clear(); }

@@ -39,9 +39,9 @@
 #include <utility>
 #include <vector>
 
-#include "nscd/contacts.hpp"
-#include "nscd/detect.hpp"
-#include "nscd/scene.hpp"
+#include "nscd/scene/contacts.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/scene/scene.hpp"
 
 namespace nscd {
 

@@ -9,7 +9,7 @@
 // Hot data (ContactRow, 64 bytes, one cache line) is what a contact update reads and
 // writes; cold data (keys, gaps) is used by detection, warm start and measurement.
 #pragma once
-#include "nscd/hugepage.hpp"
+#include "nscd/base/hugepage.hpp"
 
 #include <petscsys.h>
 

@@ -41,6 +41,27 @@ struct Particles {
   double min_radius() const;
 };
 
+// Every per-particle field besides gid, declared once with where it travels. The storage
+// (clear, reserve, resize, copy), the ghost and migration records (decompose/distribute.cpp)
+// and the tile copy (scenes/builders.cpp) are generated from this table, so a field added
+// here travels everywhere. sync says when a rank needs another rank's value:
+enum ParticleSync : unsigned {
+  kSyncGhost = 1u,     // sent when a ghost is created (detection and sweeps read it)
+  kSyncSweep = 2u,     // refreshed on the ghosts after every sweep (Exchanger)
+  kSyncMigrate = 4u,   // moved to the new owner with the particle
+  kSyncSnapshot = 8u,  // written to and read from the snapshots (io/snapshot.cpp)
+  kSyncDerived = 16u,  // older snapshots may lack it: derived from the other fields on reading
+};
+struct ParticleField {
+  const char *name;
+  std::vector<double> Particles::*member;
+  unsigned sync;
+  const char *dataset;  // snapshot dataset under particles/
+  int component;        // -1: a scalar dataset; 0, 1: that component of a 3-vector dataset
+};
+constexpr int kParticleFieldCount = 13;
+extern const ParticleField kParticleFields[kParticleFieldCount];
+
 // An axis-aligned wall. axis = 1: horizontal wall y = pos (normal along y);
 // axis = 0: vertical wall x = pos (normal along x). side = +1 when the particles are on
 // the positive side (a bottom or left wall), -1 otherwise. The tangential velocity is

@@ -12,6 +12,10 @@
 //   /fclib_local/info/{title,description,math_info}   strings (optional)
 //   /solution/{u,r}                  float64[m] (optional)
 #pragma once
+#include "nscd/ncp/assembled.hpp"
+
+#include <petscsys.h>
+
 #include <string>
 #include <vector>
 
@@ -38,13 +42,7 @@ struct FclibSolution {
   std::vector<double> u, r;  // empty when absent
 };
 
-// CSR with sorted columns and duplicates summed, from any FCLIB layout.
-struct CsrMatrix {
-  int m = 0, n = 0;
-  std::vector<int> rowptr, col;
-  std::vector<double> val;
-  int nnz() const { return rowptr.empty() ? 0 : rowptr.back(); }
-};
+// CSR (assembled.hpp) with sorted columns and duplicates summed, from any FCLIB layout.
 CsrMatrix fclib_to_csr(const FclibMatrix &A);
 // FCLIB matrix in the given layout (-2 CSR, -1 CSC, 0 triplet) from a CSR matrix.
 FclibMatrix fclib_from_csr(const CsrMatrix &A, int layout = -2);
@@ -61,5 +59,11 @@ std::string fclib_read_local(const std::string &path, FclibLocal &p, FclibSoluti
 // truncating the file. Serial. Returns "" on success, else a message.
 std::string fclib_write_local(const std::string &path, const FclibLocal &p,
                               const FclibSolution *sol = nullptr);
+
+// The assembled problem (assembled.hpp) of an FCLIB problem held on rank 0 (p is ignored on
+// the other ranks; it must pass fclib_check): assembled_from_csr of its W, q and mu.
+// With partition = PETSC_TRUE (and more than one rank) the contacts are partitioned by
+// METIS; else contiguous blocks of contacts in file order. Collective.
+PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition, AssembledProblem *P);
 
 } // namespace nscd

@@ -53,8 +53,6 @@
 #include <string>
 #include <vector>
 
-#include "nscd/fclib.hpp"
-
 namespace nscd {
 
 struct AssembledProblem {
@@ -71,11 +69,21 @@ struct AssembledProblem {
   PetscInt n_owned() const { return cend - cstart; }
 };
 
-// Builds the problem from an FCLIB problem held on rank 0 (p is ignored on other ranks; it
-// must pass fclib_check). With partition = PETSC_TRUE (and more than one rank) the
-// contacts are partitioned by METIS; else contiguous blocks of contacts in file order.
-PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition,
-                                    AssembledProblem *P);
+// Compressed sparse rows with sorted columns.
+struct CsrMatrix {
+  int m = 0, n = 0;
+  std::vector<int> rowptr, col;
+  std::vector<double> val;
+  int nnz() const { return rowptr.empty() ? 0 : rowptr.back(); }
+};
+
+// Builds the problem from one held on rank 0: W (rows and columns = contacts * dim), q
+// (contacts * dim) and mu (contacts); W is null on the other ranks, and on rank 0 when
+// there is no consistent problem (then every rank fails). With partition = PETSC_TRUE
+// (and more than one rank) the contacts are partitioned by METIS; else contiguous blocks
+// of contacts in their order. Collective. (io/fclib.hpp: assembled_from_fclib.)
+PetscErrorCode assembled_from_csr(MPI_Comm comm, PetscInt dim, const CsrMatrix *W, const double *q, const double *mu,
+                                  PetscBool partition, AssembledProblem *P);
 // Repartitions P with METIS k-way on its block graph (gathered on rank 0) and permutes
 // W, q, mu and original. One rank: identity.
 PetscErrorCode assembled_partition_metis(AssembledProblem *P);

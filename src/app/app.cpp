@@ -1,7 +1,7 @@
 // App frame (app.hpp).
-#include "nscd/app.hpp"
-#include "nscd/io.hpp"
-#include "nscd/options.hpp"
+#include "nscd/app/app.hpp"
+#include "nscd/io/io.hpp"
+#include "nscd/base/options.hpp"
 
 #include <chrono>
 #include <cstdio>

@@ -1,7 +1,5 @@
-// Export of the NCP of one time step as an assembled problem (assembled.hpp) and as an
-// FCLIB local problem (fclib.hpp), so that a scene's step can be solved and compared by
-// nscd-solve and by other FCLIB codes (thesis issue: "Scenes can export the problem of a
-// chosen step in the same format").
+// The NCP of one time step of the particle path as an assembled problem (assembled.hpp),
+// so that a step can be solved by the assembled solvers and exported (io/export.hpp).
 //
 // The problem is the one the particle path solves, written as u = W R + q:
 //   W = H M^-1 H^T    (MATMPIAIJ, block size 2, components [N, T] per contact): contacts
@@ -21,8 +19,8 @@
 // particle ids (detection and the distributed driver keep them) and the problem must have
 // its Exchanger.
 #pragma once
-#include "nscd/assembled.hpp"
-#include "nscd/ncp.hpp"
+#include "nscd/ncp/assembled.hpp"
+#include "nscd/ncp/ncp.hpp"
 
 #include <petscsys.h>
 
@@ -31,11 +29,5 @@ namespace nscd {
 // Builds W, q, mu (collective on P.comm); A is overwritten (destroy it with
 // assembled_destroy). original = identity (the layout order).
 PetscErrorCode NcpExportAssembled(const NcpProblem &P, AssembledProblem *A);
-
-// Writes the exported problem to path (FCLIB HDF5, W in CSR, written by rank 0 with
-// fclib_write_local) with /solution/r = the current impulses and /solution/u = W r + q.
-// title / description (optional) go to /fclib_local/info. Collective.
-PetscErrorCode NcpExportFclib(const NcpProblem &P, const char *path, const char *title = nullptr,
-                              const char *description = nullptr);
 
 } // namespace nscd

@@ -4,8 +4,8 @@
 // (on a wall for the wall list) and -R acts on i. For disks the branch vectors are
 // +r_i n and -r_j n, so the tangential velocity is (v_j - v_i).t - w_i r_i - w_j r_j.
 #pragma once
-#include "nscd/local2d.hpp"
-#include "nscd/ncp.hpp"
+#include "nscd/ncp/local2d.hpp"
+#include "nscd/ncp/ncp.hpp"
 
 namespace nscd {
 

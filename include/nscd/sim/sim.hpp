@@ -3,10 +3,10 @@
 //   detect -> assemble -> solve -> integrate (-> measure / output, in the app)
 // Each stage is a PetscLogEvent, so -log_view shows the thesis's Fig. 9.1 breakdown.
 #pragma once
-#include "nscd/contacts.hpp"
-#include "nscd/detect.hpp"
-#include "nscd/ncp.hpp"
-#include "nscd/scene.hpp"
+#include "nscd/scene/contacts.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/ncp/ncp.hpp"
+#include "nscd/scene/scene.hpp"
 
 #include <petscsys.h>
 
@@ -55,6 +55,7 @@ public:
   NcpProblem problem;
   SolverOptions solver;
   DetectOptions detect_opts;
+  DetectWorkspace detect_ws;  // the detection's cell lists, kept between steps
   StepRecord last;
   PetscInt sort_interval = 20;   // steps between spatial re-sorts of the particles
   // A diverged solve (growing error, NaN or Inf) leaves garbage velocities: by default
