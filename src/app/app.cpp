@@ -35,8 +35,16 @@ int RunApp(int argc, char **argv, const char *help, const char *app, PetscErrorC
   // the I/O code reports one line with the innermost HDF5 message instead.
   hdf5_errors_quiet();
   std::string what;  // the message of an exception
+  // Fault injection for the tests (tests/cli/inputs.sh): NSCD_FAULT_RANK=r makes rank r fail
+  // alone at the start, as a local check would, while the others go on into collectives.
+  PetscMPIInt me = 0;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &me);
+  const char *fault = std::getenv("NSCD_FAULT_RANK");
   try {
-    ierr = body();
+    if (fault && std::atoi(fault) == (int)me) {
+      ierr = PETSC_ERR_LIB;
+      what = "injected fault (NSCD_FAULT_RANK)";
+    } else ierr = body();
     // Options read late (after the app's own report) are reported here.
     if (!ierr) ierr = OptionsReportUnused(PETSC_COMM_WORLD, app, nullptr);
   } catch (const std::bad_alloc &) {

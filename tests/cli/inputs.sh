@@ -30,6 +30,11 @@ expect_fail 20 "Periodic box length .* shorter than two interaction ranges" \
 expect_fail 20 "Periodic box length .* shorter than two interaction ranges" \
   mpiexec -n 3 --oversubscribe "$SIM" -cd_scene gas -cd_n 2 -cd_steps 3
 
+# ... and a fault on one rank alone (injected: NSCD_FAULT_RANK) ends the job after the
+#     wait (NSCD_ERROR_WAIT s) instead of leaving the other rank in its collective.
+expect_fail 25 "error on rank 1: injected fault" env NSCD_FAULT_RANK=1 NSCD_ERROR_WAIT=3 \
+  mpiexec -n 2 --oversubscribe "$SIM" -cd_scene packing -cd_n 400 -cd_steps 50
+
 # 3. Out of memory: refused before the build from the estimate, or a clean message when an
 #    allocation fails later (this ended in std::bad_alloc's backtrace).
 expect_fail 20 "cannot allocate .* GiB for scene chain with 2147483647 disks" \
