@@ -11,14 +11,16 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -march=native")
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 # Sanitizer build (./test.sh --sanitize, in build-sanitize): ASan + UBSan on every target
-# of the project (not on PETSc/MPI), -O1 -g so that the suite runs in reasonable time, and
+# of the project (not on PETSc/MPI), -O2 -g -march=native so that the suite runs in reasonable time, and
 # any UBSan finding aborts. The tests see NSCD_SANITIZE (compile definition for the
 # GoogleTest executables, environment variable for tests/cli) and use smaller problems
 # where their physics allows it. docs/build-and-run.md, "Sanitizers".
 option(NSCD_SANITIZE "Build with -fsanitize=address,undefined (tests use smaller problems)" OFF)
 if(NSCD_SANITIZE)
   set(NSCD_SAN_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-  add_compile_options(${NSCD_SAN_FLAGS} -O1 -g)
+  # -O2 -march=native as in Release (FMA contraction, vector code): the same rounding, so
+  # the tests see the same packings as in the ordinary build.
+  add_compile_options(${NSCD_SAN_FLAGS} -O2 -g -march=native)
   add_link_options(${NSCD_SAN_FLAGS})
 endif()
 

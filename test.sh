@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets everything up, builds, and runs the whole test suite (ctest, 1-4 MPI ranks).
 #   ./test.sh [ctest args]             Release build in ./build
-#   ./test.sh --sanitize [ctest args]  ASan + UBSan build in ./build-sanitize (Debug, -O1 -g),
+#   ./test.sh --sanitize [ctest args]  ASan + UBSan build in ./build-sanitize (Debug, -O2 -g -march=native),
 #                                      every test with smaller problems where physics allows;
 #                                      any sanitizer report fails its test
 #                                      (docs/build-and-run.md, "Sanitizers")

@@ -1,8 +1,9 @@
 // The distributed step (distribute.hpp): ghosts, contact ownership, PetscSF ghost
 // updates, migration and load balancing (thesis 9.4.1-9.4.3).
-#include "nscd/distribute.hpp"
-#include "nscd/detect.hpp"
-#include "nscd/kernels.hpp"
+#include "nscd/base/options.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/detect/detect.hpp"
+#include "nscd/ncp/kernels.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -39,27 +40,23 @@ PetscErrorCode decompose_events(DecomposeEvents **ev)
   PetscFunctionReturn(0);
 }
 
-// Everything a particle carries when it is sent (ghost or migration).
+// Everything a particle carries when it is sent (ghost or migration): every field of the
+// particle table (scene.hpp), whose fields all have kSyncGhost and kSyncMigrate.
 struct PRec {
   std::int64_t gid;
   std::int64_t root;  // ghosts: the sender's compact root index in the particle SF
-  double v[13];
+  double v[kParticleFieldCount];
 };
-constexpr int kFields = 13;
 
 void pack(const Particles &p, PetscInt k, PRec &r)
 {
   r.gid = p.gid[k];
-  const double *src[kFields] = {&p.x[k], &p.y[k], &p.theta[k], &p.vx[k], &p.vy[k], &p.w[k], &p.r[k],
-                                &p.m[k], &p.I[k], &p.inv_m[k], &p.inv_I[k], &p.fx[k], &p.fy[k]};
-  for (int f = 0; f < kFields; ++f) r.v[f] = *src[f];
+  for (int f = 0; f < kParticleFieldCount; ++f) r.v[f] = (p.*kParticleFields[f].member)[k];
 }
 void unpack(const PRec &r, Particles &p, PetscInt k)
 {
   p.gid[k] = (PetscInt)r.gid;
-  double *dst[kFields] = {&p.x[k], &p.y[k], &p.theta[k], &p.vx[k], &p.vy[k], &p.w[k], &p.r[k],
-                          &p.m[k], &p.I[k], &p.inv_m[k], &p.inv_I[k], &p.fx[k], &p.fy[k]};
-  for (int f = 0; f < kFields; ++f) *dst[f] = r.v[f];
+  for (int f = 0; f < kParticleFieldCount; ++f) (p.*kParticleFields[f].member)[k] = r.v[f];
 }
 
 struct MemRec {
@@ -171,7 +168,6 @@ struct Distributed::Impl {
   PetscInt last_partition_step = 0;
   PartitionQuality quality;       // of the last graph partition
   double t_compute = 0;           // this rank's detection compute time of the step
-  const NcpProblem *relax_target = nullptr; // the problem whose sweeps get the boundary relaxation
   PetscInt pending_migrated = 0;
 
   ~Impl()
@@ -453,7 +449,7 @@ struct Distributed::Impl {
     own.native_pairs_owned = !geometric;
     own.owner = owner_cb;
     own.ctx = &ctx;
-    PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own));
+    PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own, &sim.detect_ws));
     own.ctx = nullptr;
     foreign_owner.swap(own.foreign_owner);
     PetscFunctionReturn(0);
@@ -832,7 +828,73 @@ struct Distributed::Impl {
 Distributed::Distributed() : impl_(new Impl(*this)) {}
 Distributed::~Distributed() = default;
 
-PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o)
+namespace {
+// The saved state as bytes (save_state, setup): plain values in a fixed order.
+struct StateOut {
+  std::vector<unsigned char> b;
+  template <class T> void put(const T &v)
+  {
+    static_assert(std::is_trivially_copyable<T>::value, "plain values only");
+    const unsigned char *q = (const unsigned char *)&v;
+    b.insert(b.end(), q, q + sizeof(T));
+  }
+  template <class T> void put_vec(const std::vector<T> &v)
+  {
+    put((std::int64_t)v.size());
+    for (const T &x : v) put(x);
+  }
+};
+struct StateIn {
+  const std::vector<unsigned char> &b;
+  size_t at = 0;
+  bool ok = true;
+  template <class T> T get()
+  {
+    T v{};
+    if (at + sizeof(T) > b.size()) { ok = false; return v; }
+    std::memcpy(&v, b.data() + at, sizeof(T));
+    at += sizeof(T);
+    return v;
+  }
+  template <class T> std::vector<T> get_vec()
+  {
+    const std::int64_t n = get<std::int64_t>();
+    std::vector<T> v;
+    if (n < 0 || (size_t)n * sizeof(T) > b.size() - std::min(at, b.size())) { ok = false; return v; }
+    for (std::int64_t k = 0; k < n; ++k) v.push_back(get<T>());
+    return v;
+  }
+};
+constexpr std::int64_t kStateVersion = 1;
+} // namespace
+
+PetscErrorCode Distributed::save_state(std::vector<unsigned char> *state) const
+{
+  PetscFunctionBeginUser;
+  const Impl &I = *impl_;
+  StateOut o;
+  o.put(kStateVersion);
+  o.put_vec(std::vector<char>(opt_.type.begin(), opt_.type.end()));
+  o.put((std::int64_t)I.size);
+  o.put((std::int64_t)(I.have_grid ? 1 : 0));
+  o.put(grid_.x0); o.put(grid_.y0); o.put(grid_.ax); o.put(grid_.ay);
+  o.put((std::int64_t)grid_.ncx); o.put((std::int64_t)grid_.ncy);
+  o.put_vec(I.orb ? I.orb->tree().shares() : std::vector<double>());
+  o.put((std::int64_t)(I.strips ? I.strips->strips().axis() : 0));
+  std::vector<std::int64_t> lines;
+  if (I.strips) for (PetscInt l : I.strips->strips().lines()) lines.push_back(l);
+  o.put_vec(lines);
+  o.put(I.p0);
+  o.put((std::int64_t)I.last_partition_step);
+  o.put_vec(I.exceptions);
+  o.put_vec(I.pending_dest);
+  o.put((std::int64_t)stats_.n_rebalance);
+  o.put((std::int64_t)stats_.n_repartition);
+  state->swap(o.b);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o, const std::vector<unsigned char> *state)
 {
   PetscFunctionBeginUser;
   Impl &I = *impl_;
@@ -872,6 +934,52 @@ PetscErrorCode Distributed::setup(Simulation &sim, const DecomposeOptions &o)
   I.rmax = rg[0];
   const double range = 2 * rg[1] * s.dt + sim.detect_opts.margin;
   I.width = std::max(o.width_factor * I.rmax, 2 * I.rmax + range);
+  if (state) {
+    // A saved state: this rank's natives stay as they are (in their order); the grid, the
+    // partitioner and the graph bookkeeping are those of the saved run.
+    StateIn in{*state};
+    const std::int64_t version = in.get<std::int64_t>();
+    const std::vector<char> type = in.get_vec<char>();
+    const std::int64_t np = in.get<std::int64_t>(), have = in.get<std::int64_t>();
+    CellGrid G;
+    G.x0 = in.get<double>(); G.y0 = in.get<double>(); G.ax = in.get<double>(); G.ay = in.get<double>();
+    G.ncx = (PetscInt)in.get<std::int64_t>(); G.ncy = (PetscInt)in.get<std::int64_t>();
+    const std::vector<double> shares = in.get_vec<double>();
+    const std::int64_t axis = in.get<std::int64_t>();
+    const std::vector<std::int64_t> lines = in.get_vec<std::int64_t>();
+    const double p0 = in.get<double>();
+    const std::int64_t last = in.get<std::int64_t>();
+    std::vector<std::uint64_t> exc = in.get_vec<std::uint64_t>();
+    std::vector<int> pend = in.get_vec<int>();
+    const std::int64_t nreb = in.get<std::int64_t>(), nrep = in.get<std::int64_t>();
+    const bool good = in.ok && in.at == state->size() && version == kStateVersion && np == I.size &&
+                      std::string(type.begin(), type.end()) == o.type && G.ncx >= 1 && G.ncy >= 1 &&
+                      (!I.orb || shares.size() == OrbTree(G, I.size).nodes().size()) &&
+                      (!I.strips || (PetscInt)lines.size() == I.size + 1) &&
+                      (pend.empty() || (PetscInt)pend.size() == p.n_native);
+    int lgood = good ? 1 : 0, ggood = 0;
+    PetscCallMPI(MPI_Allreduce(&lgood, &ggood, 1, MPI_INT, MPI_MIN, I.comm));
+    PetscCheck(ggood, I.comm, PETSC_ERR_ARG_WRONG,
+               "Distributed setup: the saved decomposition state does not match -cd_partition_type %s on %d ranks (or is damaged)",
+               o.type.c_str(), I.size);
+    PetscCheck(!replicated || I.size == 1, I.comm, PETSC_ERR_ARG_WRONG, "Distributed setup: a saved state needs each rank's share");
+    grid_ = G;
+    I.have_grid = have != 0;
+    if (I.orb) I.orb->restore(grid_, I.size, shares);
+    if (I.strips) {
+      std::vector<PetscInt> l(lines.begin(), lines.end());
+      I.strips->restore(Strips::from_lines(grid_, (int)axis, l));
+    }
+    I.p0 = p0;
+    I.last_partition_step = (PetscInt)last;
+    I.exceptions.swap(exc);
+    I.pending_dest.swap(pend);
+    stats_.n_rebalance = (PetscInt)nreb;
+    stats_.n_repartition = (PetscInt)nrep;
+    sim.decomposer = this;
+    sim.problem.exchanger = this;
+    PetscFunctionReturn(0);
+  }
   bool changed = false;
   PetscCall(I.update_grid(s, true, &changed));
   // Initial owners: the geometric partition (graph types start from the equal-area ORB).
@@ -983,10 +1091,6 @@ PetscErrorCode Distributed::detect(Simulation &sim, double range, double cell, D
   if (s.has_rolling()) pp.tr.resize(pp.size(), 0.0);
   PetscCall(I.bcast_contacts(pp, nullptr, false));
   PetscCall(PetscLogEventEnd(I.dev->warm, 0, 0, 0, 0));
-  {
-    const std::string &t = sim.solver.type;
-    I.relax_target = (t == "nlgs" || t == "jacobi" || t == "mixed") ? &sim.problem : nullptr;
-  }
   // Statistics.
   {
     const PetscInt own = sim.contacts.n_owned(), nf = pp.size() - pp.n_owned;
@@ -1028,12 +1132,11 @@ void Distributed::neighbor_ranks(std::vector<int> *ranks) const
   ranks->erase(std::unique(ranks->begin(), ranks->end()), ranks->end());
 }
 
-PetscErrorCode Distributed::exchange(NcpProblem &P)
+PetscErrorCode Distributed::exchange(NcpProblem &P, double boundary_omega)
 {
   PetscFunctionBeginUser;
-  // The relaxation belongs to the sweep solvers on the assembled problem; for anything
-  // else (e.g. apgd, or a work copy of the problem) exchange() only refreshes.
-  if (opt_.boundary_omega != 1.0 && &P == impl_->relax_target) impl_->relax_boundary(P.c->pp, P.body.data(), opt_.boundary_omega);
+  // The relaxation factor is the sweep solver's (Exchanger::exchange); 1: refresh only.
+  if (boundary_omega != 1.0) impl_->relax_boundary(P.c->pp, P.body.data(), boundary_omega);
   PetscCall(impl_->bcast_contacts(P.c->pp, P.body.data(), true));
   PetscCall(impl_->bcast_ghosts(P));
   PetscFunctionReturn(0);
@@ -1089,6 +1192,13 @@ std::string Distributed::describe() const
   return os.str();
 }
 
+bool Distributed::reproducible() const
+{
+  const Impl &I = *impl_;
+  const bool timed = I.orb && I.size > 1 && opt_.lb_threshold >= 0 && opt_.lb_interval > 0 && !opt_.lb_by_contacts;
+  return !timed;
+}
+
 PetscErrorCode Distributed::gather_ids(const Simulation &sim, std::vector<PetscInt> *ids) const
 {
   PetscFunctionBeginUser;
@@ -1098,11 +1208,12 @@ PetscErrorCode Distributed::gather_ids(const Simulation &sim, std::vector<PetscI
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode DistributedSetup(Simulation &sim, const DecomposeOptions &opt, std::unique_ptr<Distributed> *d)
+PetscErrorCode DistributedSetup(Simulation &sim, const DecomposeOptions &opt, std::unique_ptr<Distributed> *d,
+                                const std::vector<unsigned char> *state)
 {
   PetscFunctionBeginUser;
   d->reset(new Distributed);
-  PetscCall((*d)->setup(sim, opt));
+  PetscCall((*d)->setup(sim, opt, state));
   PetscFunctionReturn(0);
 }
 
@@ -1116,22 +1227,20 @@ PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o)
   PetscCall(PetscStrncpy(type, o->type.c_str(), sizeof(type)));
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Domain decomposition options", "Distributed");
   PetscCall(PetscOptionsFList("-cd_partition_type", "Partitioner", "DistributedSetup", list, type, type, sizeof(type), &set));
-  PetscCall(PetscOptionsReal("-cd_boundary_width", "Boundary width over r_max (thesis Eq. 9.4: 2.2)", "DistributedSetup", o->width_factor, &o->width_factor, &set));
-  PetscCall(PetscOptionsReal("-cd_lb_threshold", "ORB load balancing threshold sigma_T* (Eq. 9.5; < 0: off)", "DistributedSetup", o->lb_threshold, &o->lb_threshold, &set));
-  PetscCall(PetscOptionsReal("-cd_lb_relax", "Fraction of the way to the balanced cut moved per balance (1: thesis)", "DistributedSetup", o->lb_relax, &o->lb_relax, &set));
-  PetscCall(PetscOptionsReal("-cd_boundary_omega", "Relaxation of the cross-rank contacts after every sweep (1: thesis)", "DistributedSetup", o->boundary_omega, &o->boundary_omega, &set));
+  PetscCall(NscdOptionsReal("-cd_boundary_width", "Boundary width over r_max (thesis Eq. 9.4: 2.2)", "DistributedSetup", o->width_factor, &o->width_factor, &set));
+  PetscCall(NscdOptionsReal("-cd_lb_threshold", "ORB load balancing threshold sigma_T* (Eq. 9.5; < 0: off). On measured times (the default) runs on several ranks are not bitwise reproducible; -cd_lb_by_contacts or < 0 makes them so", "DistributedSetup", o->lb_threshold, &o->lb_threshold, &set));
+  PetscCall(NscdOptionsReal("-cd_lb_relax", "Fraction of the way to the balanced cut moved per balance (1: thesis)", "DistributedSetup", o->lb_relax, &o->lb_relax, &set));
   PetscCall(PetscOptionsBool("-cd_lb_by_contacts", "Balance the owned contact count instead of the measured time", "DistributedSetup", o->lb_by_contacts, &o->lb_by_contacts, &set));
-  PetscCall(PetscOptionsInt("-cd_lb_interval", "Steps between load-balance tests", "DistributedSetup", o->lb_interval, &o->lb_interval, &set));
-  PetscCall(PetscOptionsReal("-cd_repartition_imbalance", "Graph types: repartition when max/mean owned contacts exceeds this", "DistributedSetup", o->repartition_imbalance, &o->repartition_imbalance, &set));
-  PetscCall(PetscOptionsReal("-cd_repartition_drift", "Graph types: repartition when p grew by this fraction since the last partition", "DistributedSetup", o->repartition_drift, &o->repartition_drift, &set));
-  PetscCall(PetscOptionsInt("-cd_repartition_interval", "Graph types: steps between repartition tests (0: never)", "DistributedSetup", o->repartition_interval, &o->repartition_interval, &set));
+  PetscCall(NscdOptionsInt("-cd_lb_interval", "Steps between load-balance tests", "DistributedSetup", o->lb_interval, &o->lb_interval, &set));
+  PetscCall(NscdOptionsReal("-cd_repartition_imbalance", "Graph types: repartition when max/mean owned contacts exceeds this", "DistributedSetup", o->repartition_imbalance, &o->repartition_imbalance, &set));
+  PetscCall(NscdOptionsReal("-cd_repartition_drift", "Graph types: repartition when p grew by this fraction since the last partition", "DistributedSetup", o->repartition_drift, &o->repartition_drift, &set));
+  PetscCall(NscdOptionsInt("-cd_repartition_interval", "Graph types: steps between repartition tests (0: never)", "DistributedSetup", o->repartition_interval, &o->repartition_interval, &set));
   PetscCall(PetscOptionsBool("-cd_strips_by_count", "Strips with equal particle counts instead of equal areas", "DistributedSetup", o->strips_by_count, &o->strips_by_count, &set));
   PetscCall(PetscOptionsBool("-cd_contact_position_strict", "orb/strips: contacts strictly by position, even to a rank owning neither body (thesis 9.4.1)", "DistributedSetup", o->strict_position, &o->strict_position, &set));
   PetscOptionsEnd();
   PetscCall(PetscFunctionListDestroy(&list));
   o->type = type;
   PetscCheck(o->width_factor >= 2.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_boundary_width %g must be >= 2", o->width_factor);
-  PetscCheck(o->boundary_omega > 0 && o->boundary_omega <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_boundary_omega %g must lie in (0, 1]", o->boundary_omega);
   PetscCheck(o->lb_relax > 0 && o->lb_relax <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_lb_relax %g must lie in (0, 1]", o->lb_relax);
   PetscCheck(o->lb_interval >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_lb_interval must be >= 1");
   PetscCheck(o->repartition_imbalance >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_repartition_imbalance %g must be >= 1", o->repartition_imbalance);

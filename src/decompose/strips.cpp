@@ -1,7 +1,7 @@
 // Strips: the simplest geometric decomposition, np slabs along the longest axis bounded by
 // cell lines. A baseline for ORB (thesis 9.4.2): its boundaries are longer (a slab has
 // two full-length walls), so its boundary-contact fraction p is larger for large Np.
-#include "nscd/partition.hpp"
+#include "nscd/decompose/partition.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -23,6 +23,15 @@ Strips Strips::equal_area(const CellGrid &grid, int np)
   s.lines_.resize(np + 1);
   for (int k = 0; k <= np; ++k)
     s.lines_[k] = (PetscInt)std::llround((double)k * (double)L / (double)np);
+  return s;
+}
+
+Strips Strips::from_lines(const CellGrid &grid, int axis, const std::vector<PetscInt> &lines)
+{
+  Strips s;
+  s.grid_ = grid;
+  s.axis_ = axis;
+  s.lines_ = lines;
   return s;
 }
 

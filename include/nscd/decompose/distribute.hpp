@@ -36,8 +36,8 @@
 //   for (...) { PetscCall(sim.step()); const DecomposeStats &ds = dist->stats(); ... }
 // The Distributed object must outlive the steps (sim holds raw pointers to it).
 #pragma once
-#include "nscd/partition.hpp"
-#include "nscd/sim.hpp"
+#include "nscd/decompose/partition.hpp"
+#include "nscd/sim/sim.hpp"
 
 #include <petscsf.h>
 
@@ -51,7 +51,9 @@ namespace nscd {
 struct DecomposeOptions {
   std::string type = "orb";          // -cd_partition_type: orb metis ptscotch hierarch strips
   double width_factor = 2.2;         // -cd_boundary_width: l = max(f r_max, 2 r_max + range)
-  double lb_threshold = 0.1;         // -cd_lb_threshold: sigma_T* (orb); < 0: never
+  // -cd_lb_threshold: sigma_T* (orb); < 0: never. Balancing on measured times (the
+  // thesis's, the default) makes runs on several ranks not bitwise reproducible.
+  double lb_threshold = 0.1;
   double lb_relax = 1.0;             // -cd_lb_relax: share moved per balance (1 = thesis)
   PetscInt lb_interval = 1;          // -cd_lb_interval: steps between load-balance tests
   // -cd_lb_by_contacts: balance the owned contact count instead of the measured compute
@@ -67,17 +69,6 @@ struct DecomposeOptions {
   // otherwise it is updated in parallel with both bodies, and dense packings cut along a
   // particle layer diverge (seen on the 2 x 2 ORB of a periodic shear cell).
   PetscBool strict_position = PETSC_FALSE;
-  // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
-  // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
-  // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
-  // block-Jacobi overshoot that makes dense packings diverge or stall: 200 disks on 4
-  // ranks diverged at 1.0 (a cut along a particle layer); a 1000-disk packing on 8 ORB
-  // ranks (p = 0.24) stalls at natural-map error 3e-3..8e-2 for 20 000 sweeps with 0.9
-  // and converges in 670 sweeps with 0.5 (one rank: 590). 0.5 costs +6% sweeps on the
-  // chain and +8% on the lattice at 4 ranks (docs/results.md). Applied by the sweep
-  // solvers (nlgs, jacobi, mixed) only: Exchanger::exchange() of any other solver just
-  // refreshes foreign rows and ghosts; `colored` needs none.
-  double boundary_omega = 0.5;
 };
 PetscErrorCode DecomposeOptionsFromCommandLine(DecomposeOptions *o);
 PetscErrorCode DecomposeOptionsView(const DecomposeOptions &o);
@@ -115,14 +106,20 @@ public:
   // Collective on sim.comm. sim.scene holds either the whole scene on every rank
   // (n_native = n_global, as SceneBuild gives) or each rank's share (sum of n_native =
   // n_global). Keeps this rank's natives and hooks itself into sim (decomposer, exchanger).
-  PetscErrorCode setup(Simulation &sim, const DecomposeOptions &o);
+  // With state (save_state() of the same rank count and options, e.g. from a snapshot's
+  // restart data), each rank keeps exactly the natives it holds, in their order, and the
+  // grid, the cuts and the partition bookkeeping are those of the saved run: the run
+  // continues bit for bit.
+  PetscErrorCode setup(Simulation &sim, const DecomposeOptions &o, const std::vector<unsigned char> *state = nullptr);
+  // This rank's decomposition state (grid, cuts or strips, graph partition bookkeeping).
+  PetscErrorCode save_state(std::vector<unsigned char> *state) const;
 
   // Decomposer
   PetscErrorCode detect(Simulation &sim, double range, double cell, DetectStats *ds) override;
   PetscErrorCode assembled(Simulation &sim) override;
   PetscErrorCode stepped(Simulation &sim) override;
   // Exchanger: the ghost update after every sweep.
-  PetscErrorCode exchange(NcpProblem &prob) override;
+  PetscErrorCode exchange(NcpProblem &prob, double boundary_omega) override;
   void neighbor_ranks(std::vector<int> *ranks) const override;
 
   const DecomposeStats &stats() const { return stats_; }
@@ -130,6 +127,10 @@ public:
   Partitioner *partitioner() const { return part_.get(); }
   const CellGrid &grid() const { return grid_; }
   std::string describe() const;
+  // True when the run is bitwise reproducible (same options, same rank count): false only
+  // when orb balances its cuts on measured compute times (-cd_lb_threshold >= 0 without
+  // -cd_lb_by_contacts, the default), which differ from run to run.
+  bool reproducible() const;
   // Global view for tests and output: every native's global id (gathered on all ranks, sorted).
   PetscErrorCode gather_ids(const Simulation &sim, std::vector<PetscInt> *ids) const;
 
@@ -145,6 +146,7 @@ private:
 
 // Creates the decomposition (partitioner opt.type) and sets it up on sim.
 PetscErrorCode DistributedSetup(Simulation &sim, const DecomposeOptions &opt,
-                                std::unique_ptr<Distributed> *d);
+                                std::unique_ptr<Distributed> *d,
+                                const std::vector<unsigned char> *state = nullptr);
 
 } // namespace nscd

@@ -12,8 +12,8 @@
 // block-Jacobi across ranks: after each sweep an Exchanger refreshes foreign contacts
 // and ghost bodies, and the convergence test is one global reduction.
 #pragma once
-#include "nscd/contacts.hpp"
-#include "nscd/scene.hpp"
+#include "nscd/scene/contacts.hpp"
+#include "nscd/scene/scene.hpp"
 
 #include <petscsys.h>
 #include <petscvec.h>
@@ -76,6 +76,17 @@ struct SolverOptions {
   PetscInt min_sweeps = 1;
   PetscInt check_interval = 10; // sweeps between natural-map error evaluations
   PetscInt block_size = 1024;  // contacts per block (order blocked)
+  // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
+  // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
+  // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
+  // block-Jacobi overshoot that makes dense packings diverge or stall: 200 disks on 4
+  // ranks diverged at 1.0 (a cut along a particle layer); a 1000-disk packing on 8 ORB
+  // ranks (p = 0.24) stalls at natural-map error 3e-3..8e-2 for 20 000 sweeps with 0.9
+  // and converges in 670 sweeps with 0.5 (one rank: 590). 0.5 costs +6% sweeps on the
+  // chain and +8% on the lattice at 4 ranks (docs/results.md). An option of the sweep
+  // types: nlgs, jacobi and mixed hand it to Exchanger::exchange() after every sweep;
+  // every other solver (and `colored`, which needs none) passes 1.
+  double boundary_omega = 0.5;
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   MixedPhase mixed_phase = MixedPhase::Start;
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
@@ -92,6 +103,10 @@ struct SolveStats {
   SolveStatus status = SolveStatus::MaxSweeps;
   double error = 0;           // ||F|| / ||q|| (natural map)
   double error_siconos = 0;   // ||F|| / max(||q||, ||R||, ||u||)
+  // ||min(r_n, u_n)|| / ||q||: Signorini alone, which a large mu cannot hide (the natural
+  // map of the de Saxce form charges a penetration u_n < 0 only ~|u_n| / mu). The
+  // natural-map test converges only when both error and error_signorini are <= tol.
+  double error_signorini = 0;
   double crit_local = 0;      // last value of criterion I (fraction of failing contacts)
   double crit_global = 0;     // last value of criterion II
   double time_sweeps = 0;     // seconds spent in sweeps (the ns/update figure)
@@ -108,7 +123,10 @@ public:
   virtual ~Exchanger() = default;
   // After a sweep: refresh foreign contacts' impulses, apply their velocity
   // contributions, refresh ghost bodies and walls.
-  virtual PetscErrorCode exchange(NcpProblem &prob) = 0;
+  // boundary_omega != 1: first relax the owned rows that other ranks hold as foreign rows,
+  // R <- R_old + omega (R_new - R_old) from their values at the last exchange (the
+  // sweep solvers' -cd_boundary_omega); the exchanger only moves data otherwise.
+  virtual PetscErrorCode exchange(NcpProblem &prob, double boundary_omega = 1.0) = 0;
   // The ranks whose contacts are coupled to this rank's (they share a body): used by
   // the colored solver. Default: unknown (empty).
   virtual void neighbor_ranks(std::vector<int> *ranks) const { ranks->clear(); }
@@ -141,7 +159,8 @@ public:
   // Writes the solved velocities back to the scene (native particles and walls).
   void store_velocities(Scene &s) const;
   // Global natural-map error: returns ||F||^2, ||R||^2, ||u||^2 over owned contacts.
-  PetscErrorCode residual(double *F2, double *R2, double *u2) const;
+  // S2 (optional): sum of min(r_n, u_n)^2, Signorini's complementarity alone.
+  PetscErrorCode residual(double *F2, double *R2, double *u2, double *S2 = nullptr) const;
   PetscInt n_owned() const { return c->n_owned(); }
   // A work copy for operator applications (free velocities, power iterations): the
   // bodies, walls, flags and exchanger of this problem over the contact copy *c.
@@ -160,7 +179,7 @@ PetscErrorCode SolverOptionsView(const SolverOptions &opt);
 extern PetscFunctionList NcpList;
 
 // Helpers of the shared driver (solve.cpp) for solvers in other files.
-// Sets st->error and st->error_siconos from the natural-map residual (collective).
+// Sets st->error, st->error_siconos and st->error_signorini from the residual (collective).
 PetscErrorCode NcpFinalError(NcpProblem &prob, SolveStats *st);
 // *n_glob = contacts owned over all ranks; when 0, st->status is set to Converged (nothing
 // to solve). Collective.
