@@ -30,6 +30,7 @@ static const char help[] =
 #include <algorithm>
 #include <memory>
 #include <cmath>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -46,7 +47,11 @@ struct RunOptions {
   char load[PETSC_MAX_PATH_LEN] = "";
   PetscInt measure_every = 10;
   double stripe_dy = 1.0;
-  double steady_fraction = 0.5;  // averages use the last (1 - f) of the steps
+  double steady_fraction = 0.5;  // -cd_steady fraction: averages use the last (1 - f) of the steps
+  char steady[16] = "auto";      // auto: detect the steady state; fraction: -cd_steady_fraction
+  PetscInt steady_windows = 10;  // windows of the steady-state detector
+  double bulk_margin = 10;       // the bulk h < y < Ly - h (thesis: h = 10)
+  PetscInt average_chunk = 10;   // samples per stored chunk of the profile averages
   PetscBool from_scratch = PETSC_FALSE;
   PetscBool error_if_not_converged = PETSC_FALSE;
   PetscBool quiet = PETSC_FALSE;
@@ -67,7 +72,11 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass are given)", "", o->load, o->load, sizeof(o->load), &set));
   PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
   PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
-  PetscCall(NscdOptionsReal("-cd_steady_fraction", "Fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
+  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift of nu and mu_eff over successive windows within their error) or fraction (after -cd_steady_fraction of the steps)", "", o->steady, o->steady, sizeof(o->steady), &set));
+  PetscCall(NscdOptionsReal("-cd_steady_fraction", "With -cd_steady fraction: fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
+  PetscCall(NscdOptionsInt("-cd_steady_windows", "Windows of the steady-state detector (-cd_steady auto)", "", o->steady_windows, &o->steady_windows, &set));
+  PetscCall(NscdOptionsReal("-cd_bulk_margin", "Bulk h < y < Ly - h of mu_eff (5.6) and of I = gamma_dot sqrt(m/P) (m: the largest disk's mass; thesis h = 10, clipped to Ly/3); the boundary layers within h of the walls give I_boundary", "", o->bulk_margin, &o->bulk_margin, &set));
+  PetscCall(NscdOptionsInt("-cd_average_chunk", "Samples summed per stored chunk of the profile averages (memory; error blocks are whole chunks)", "", o->average_chunk, &o->average_chunk, &set));
   PetscCall(PetscOptionsBool("-cd_from_scratch", "Forget the impulses before every solve (forces from scratch)", "", o->from_scratch, &o->from_scratch, &set));
   PetscCall(PetscOptionsBool("-cd_error_if_not_converged", "Exit non-zero when a solve diverges or hits the sweep cap", "", o->error_if_not_converged, &o->error_if_not_converged, &set));
   PetscCall(PetscOptionsBool("-cd_quiet", "Print only the summary", "", o->quiet, &o->quiet, &set));
@@ -84,46 +93,30 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCheck(o->measure_every >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_measure_every must be >= 1");
   PetscCheck(o->stripe_dy > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_stripe_dy must be positive");
   PetscCheck(o->steady_fraction >= 0 && o->steady_fraction < 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady_fraction must lie in [0, 1)");
+  PetscCheck(!std::strcmp(o->steady, "auto") || !std::strcmp(o->steady, "fraction"), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady %s: auto or fraction", o->steady);
+  PetscCheck(o->steady_windows >= 3, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady_windows must be >= 3");
+  PetscCheck(o->bulk_margin >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_bulk_margin must be >= 0");
+  PetscCheck(o->average_chunk >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_average_chunk must be >= 1");
   if (!o->csv[0] && o->output[0]) PetscCall(PetscSNPrintf(o->csv, sizeof(o->csv), "%s.csv", o->output));
   PetscFunctionReturn(0);
 }
 
-// Time averages of the measurements over the steady part of the run.
-struct Averages {
-  double samples = 0;
-  double mu_stress = 0, nu = 0, z = 0, inertial = 0;
-  std::vector<double> vx, syy, sxy, nu_y, y;
-  std::vector<double> fphi;
-  WallFrictionAverage wall;
-  void add(const StripeProfile &p, double mu_s, double nu_g, double zz, double I, const Histogram &fp)
-  {
-    if (vx.empty()) {
-      vx.assign(p.size(), 0); syy.assign(p.size(), 0); sxy.assign(p.size(), 0); nu_y.assign(p.size(), 0);
-      y = p.y;
-      fphi.assign(fp.size(), 0);
-    }
-    if ((int)vx.size() != p.size()) return;  // the sample height changed its stripe count
-    for (int k = 0; k < p.size(); ++k) {
-      vx[k] += p.vx[k];
-      // Continuum stress (per sample area): sum_i S_ik sigma_i / (Lx dy).
-      const double a = p.area[k] / (p.width * p.h[k]);
-      syy[k] += a * (p.sc[k].yy + p.sf[k].yy + p.sr[k].yy);
-      sxy[k] += a * (p.sc[k].xy + p.sf[k].xy);
-      nu_y[k] += p.nu[k];
-    }
-    for (int k = 0; k < fp.size(); ++k) fphi[k] += fp.count[k];
-    if (std::isfinite(mu_s)) mu_stress += mu_s;
-    nu += nu_g; z += zz;
-    if (std::isfinite(I)) inertial += I;
-    samples += 1;
-  }
-  std::vector<double> mean(const std::vector<double> &v) const
-  {
-    std::vector<double> m(v);
-    for (double &x : m) x /= std::max(samples, 1.0);
-    return m;
-  }
-};
+// One estimate as JSON members: key (the mean), key_error, and its statistics in *stats.
+void add_estimate(JsonWriter &m, JsonWriter &stats, const std::string &key, const Estimate &e)
+{
+  m.add(key, e.mean).add(key + "_error", e.error);
+  JsonWriter d;
+  d.add("samples", (long long)e.samples).add("tau", e.tau).add("block", (long long)e.block)
+    .add("blocks", (long long)e.blocks).add("few_blocks", e.few_blocks);
+  stats.add(key, d);
+}
+
+void add_profile(JsonWriter &m, const std::string &key, const std::vector<Estimate> &v)
+{
+  std::vector<double> mean, err;
+  for (const Estimate &e : v) { mean.push_back(e.mean); err.push_back(e.error); }
+  m.add(key, mean).add(key + "_error", err);
+}
 
 PetscErrorCode Run()
 {
@@ -208,8 +201,14 @@ PetscErrorCode Run()
     PetscCall(DistributedSetup(sim, dopt, &dist, restart.exact ? &restart.decomposition : nullptr));
     if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "decomposition: %s\n", dist->describe().c_str()));
   }
-  double d_max = 2 * sim.scene.p.max_radius();
-  PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &d_max, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD));
+  // The inertial number's mass (thesis Eq. 3.3: the largest disk) and the bulk margin h,
+  // clipped to Ly / 3 in a thin cell (decided once, from the height at the start).
+  const double m_largest = largest_disk_mass(sim.scene, PETSC_COMM_WORLD);
+  const double Ly0 = sample_region(sim.scene).height();
+  const double bulk_h = bulk_margin(ro.bulk_margin, Ly0);
+  if (bulk_h < ro.bulk_margin && !ro.quiet)
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "note: -cd_bulk_margin %g clipped to %g = Ly/3 (Ly = %g): the bulk is %g < y < %g above the bottom wall\n",
+                          ro.bulk_margin, bulk_h, Ly0, bulk_h, Ly0 - bulk_h));
   StageEvents *ev;
   PetscCall(RegisterEvents(&ev));
   if (!ro.quiet)
@@ -225,11 +224,15 @@ PetscErrorCode Run()
                                          "crit_local", "crit_global", "max_penetration", "max_coulomb", "kinetic_energy",
                                          "t_detect", "t_assemble", "t_solve", "t_integrate", "t_output", "mu_eff_stress",
                                          "mu_eff_wall", "solid_fraction", "wall_top_y", "boundary_fraction", "contact_imbalance",
-                                         "time_imbalance", "sigma_T", "migrated", "bytes_per_sweep", "ghosts"};
+                                         "time_imbalance", "sigma_T", "migrated", "bytes_per_sweep", "ghosts", "inertial_number",
+                                         "inertial_number_boundary", "wall_ft", "wall_fn"};
   if (ro.csv[0]) PetscCall(log.open(ro.csv, cols, PETSC_COMM_WORLD));
-  Averages avg;
+  ShearAverages avg((int)ro.average_chunk);
   double t_output = 0, t_measure = 0;
-  const PetscInt steady_start = (PetscInt)std::floor(ro.steady_fraction * ro.steps);
+  const bool steady_auto = !std::strcmp(ro.steady, "auto");
+  // -cd_steady fraction: samples from this step on; auto: every sample, the start found at the end.
+  const PetscInt steady_start = steady_auto ? 0 : (PetscInt)std::floor(ro.steady_fraction * ro.steps);
+  const double t_run_start = sim.scene.time;
   auto write_snapshot = [&]() -> PetscErrorCode {
     PetscFunctionBeginUser;
     const double t0 = MPI_Wtime();
@@ -262,29 +265,30 @@ PetscErrorCode Run()
       diverged_at = sim.scene.step + 1;
       break;
     }
-    double mu_s = NAN, mu_w = NAN, nu = NAN;
+    double mu_s = NAN, mu_w = NAN, nu = NAN, I_bulk = NAN, I_bound = NAN, wall_ft = NAN, wall_fn = NAN;
     const bool measure = (k + 1) % ro.measure_every == 0 || k + 1 == ro.steps;
     if (measure) {
       const double t0 = MPI_Wtime();
       PetscCall(PetscLogEventBegin(ev->measure, 0, 0, 0, 0));
       const Region reg = sample_region(sim.scene);
       if (reg.height() > ro.stripe_dy) {
+        // Stripes anchored at the bottom wall; the bulk and the boundary layers by -cd_bulk_margin.
         StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, ro.stripe_dy);
-        // Bulk: stay 3 diameters away from the walls.
-        StressParts bulk = bulk_stress(prof, reg.ylo + 3, reg.yhi - 3);
-        mu_s = mu_eff(bulk);
+        const ShearLayers lay = shear_layers(prof, bulk_h, m_largest, sim.scene.pressure);
+        mu_s = lay.mu_bulk;
+        I_bulk = lay.I_bulk;
+        I_bound = lay.I_boundary;
         WallForces wf = wall_forces(sim.scene, sim.contacts, PETSC_COMM_WORLD);
-        double ft = 0, fn = 0;
-        for (size_t w = 0; w < wf.ft.size(); ++w) if (wf.axis[w] == 1) { ft += wf.ft[w]; fn += wf.fn[w]; }
-        mu_w = fn > 0 ? ft / fn : NAN;
+        wall_ft = wall_fn = 0;
+        for (size_t w = 0; w < wf.ft.size(); ++w) if (wf.axis[w] == 1) { wall_ft += wf.ft[w]; wall_fn += wf.fn[w]; }
+        mu_w = wall_fn > 0 ? wall_ft / wall_fn : NAN;  // this sample's ratio (CSV only)
         nu = solid_fraction(sim.scene, PETSC_COMM_WORLD);
         if (k >= steady_start) {
           Coordination z = coordination(sim.scene, sim.contacts, PETSC_COMM_WORLD);
           Histogram fp = force_orientation(sim.scene, sim.contacts, PETSC_COMM_WORLD, 18);
-          const double gd = shear_rate(prof, reg.ylo + 3, reg.yhi - 3);
-          const double I = inertial_number(gd, d_max, sim.scene.pressure, sim.scene.mat.rho);
-          avg.add(prof, mu_s, nu, z.z, I, fp);
-          avg.wall.add(wf);
+          avg.add(sim.scene.time, {{"mu_eff_stress", mu_s}, {"solid_fraction", nu}, {"solid_fraction_bulk", lay.nu_bulk},
+                                   {"coordination", z.z}, {"inertial_number", I_bulk}, {"inertial_number_boundary", I_bound}},
+                  prof, wf, fp);
         }
       }
       PetscCall(PetscLogEventEnd(ev->measure, 0, 0, 0, 0));
@@ -302,7 +306,7 @@ PetscErrorCode Run()
                          r.solve.error, r.solve.error_siconos, r.solve.crit_local, r.solve.crit_global, r.max_penetration,
                          r.max_coulomb, sim.kinetic_energy(), r.t_detect, r.t_assemble, r.t_solve, r.t_integrate, t_output, mu_s, mu_w,
                          nu, wall_top, ds.boundary_fraction, ds.contact_imbalance, ds.time_imbalance, ds.sigma_T,
-                         (double)ds.migrated, ds.bytes_per_sweep, (double)ds.ghosts}));
+                         (double)ds.migrated, ds.bytes_per_sweep, (double)ds.ghosts, I_bulk, I_bound, wall_ft, wall_fn}));
     }
     if (!ro.quiet && (k % std::max<PetscInt>(1, ro.steps / 10) == 0 || k + 1 == ro.steps))
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "step %6" PetscInt_FMT " t %9.3f contacts %7" PetscInt_FMT " sweeps %5" PetscInt_FMT " %-10s error %.2e pen %.2e mu_eff %.3f/%.3f\n",
@@ -350,18 +354,53 @@ PetscErrorCode Run()
     d.add("partition_type", "none").add("boundary_fraction", 0.0).add("contact_imbalance", 1.0).add("bytes_per_sweep", 0.0);
     js.add("partition", d);
   }
-  if (avg.samples > 0) {
-    JsonWriter m;
-    m.add("samples", avg.samples).add("mu_eff_stress", avg.mu_stress / avg.samples).add("mu_eff_wall", avg.wall.mu_eff())
-      .add("solid_fraction", avg.nu / avg.samples).add("coordination", avg.z / avg.samples)
-      .add("inertial_number", avg.inertial / avg.samples).add("stripe_y", avg.y).add("velocity_profile", avg.mean(avg.vx))
-      .add("sigma_yy_profile", avg.mean(avg.syy)).add("sigma_xy_profile", avg.mean(avg.sxy)).add("solid_fraction_profile", avg.mean(avg.nu_y))
-      .add("f_phi", avg.mean(avg.fphi));
+  if (avg.samples() > 0) {
+    // The steady part: detected (no drift of nu and mu_eff over successive windows within
+    // their error) or, with -cd_steady fraction, every sample kept.
+    SteadyState ss;
+    ss.reached = true;
+    if (steady_auto) ss = detect_steady_state({avg.series("solid_fraction"), avg.series("mu_eff_stress")}, (int)ro.steady_windows);
+    const long start = ss.start;
+    const double t_ss = avg.time()[std::min<long>(start, avg.samples() - 1)];
+    JsonWriter m, stats, st;
+    st.add("mode", ro.steady).add("reached", ss.reached).add("t_ss", ss.reached ? t_ss : NAN).add("t_start", t_run_start)
+      .add("averages_from_time", t_ss).add("start_sample", (long long)start).add("window_samples", (long long)ss.window)
+      .add("samples_measured", (long long)avg.samples());
+    if (!ss.reached)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: no steady state detected (nu and mu_eff still drift over the %" PetscInt_FMT " windows): averages over the last half of the samples, from t = %g; run longer\n",
+                            ro.steady_windows, t_ss));
+    else if (steady_auto && !ro.quiet)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "steady state from t_ss = %g (sample %ld of %ld; windows of %ld samples)\n", t_ss, start, avg.samples(), ss.window));
+    const long n_used = avg.samples() - start;
+    m.add("samples", (long long)n_used).add("steady_state", st).add("bulk_margin", bulk_h).add("bulk_margin_requested", ro.bulk_margin)
+      .add("largest_disk_mass", m_largest);
+    long block = 1;
+    for (const std::string &name : avg.names()) {
+      const Estimate e = avg.scalar(name, start);
+      add_estimate(m, stats, name, e);
+      if (name == "mu_eff_stress" || name == "solid_fraction") block = std::max(block, e.block);
+    }
+    const Estimate mw = avg.mu_wall(start);
+    add_estimate(m, stats, "mu_eff_wall", mw);  // Eq. 5.7: <|F_T|>_{W,t} / <|F_N|>_{W,t}
+    add_estimate(m, stats, "wall_ft_sum", avg.wall_ft_avg(start));
+    add_estimate(m, stats, "wall_fn_sum", avg.wall_fn_avg(start));
+    const ShearAverages::Profiles pr = avg.profiles(start, block);
+    std::vector<long long> ssamp(pr.stripe_samples.begin(), pr.stripe_samples.end());
+    m.add("profile_samples", (long long)pr.samples).add("profile_block", (long long)block).add("stripe_dy", ro.stripe_dy)
+      .add("stripe_y", pr.y).add("stripe_samples", ssamp);
+    add_profile(m, "velocity_profile", pr.vx);
+    add_profile(m, "sigma_yy_profile", pr.syy);
+    add_profile(m, "sigma_xy_profile", pr.sxy);
+    add_profile(m, "solid_fraction_profile", pr.nu);
+    add_profile(m, "f_phi", pr.fphi);
+    m.add("statistics", stats);
     js.add("measurements", m);
-    if (!ro.quiet)
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "averages over %g samples: mu_eff (5.6, stress) %.4f  mu_eff (5.7, walls) %.4f  nu %.4f  Z %.3f  I %.3g\n",
-                            avg.samples, avg.mu_stress / avg.samples, avg.wall.mu_eff(), avg.nu / avg.samples, avg.z / avg.samples,
-                            avg.inertial / avg.samples));
+    if (!ro.quiet) {
+      const Estimate ms = avg.scalar("mu_eff_stress", start), nu = avg.scalar("solid_fraction", start), z = avg.scalar("coordination", start),
+                     ib = avg.scalar("inertial_number", start), iw = avg.scalar("inertial_number_boundary", start);
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "averages over %ld of %ld samples (t >= %g): mu_eff (5.6, bulk stress) %.4f +- %.4f  mu_eff (5.7, walls) %.4f +- %.4f  nu %.4f +- %.4f  Z %.3f +- %.3f  I_bulk %.4g +- %.2g  I_boundary %.4g +- %.2g\n",
+                            n_used, avg.samples(), t_ss, ms.mean, ms.error, mw.mean, mw.error, nu.mean, nu.error, z.mean, z.error, ib.mean, ib.error, iw.mean, iw.error));
+    }
   }
   if (ro.summary[0]) PetscCall(js.write(ro.summary, PETSC_COMM_WORLD));
   PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s\n", js.str(0).c_str()));

@@ -254,8 +254,9 @@ TEST(MeasureProfile, ShearRateAndInertialNumber)
   EXPECT_NEAR(shear_rate(p, 2, 7), 2.0, 1e-12);  // stripes 2, 3, 5, 6
   EXPECT_GT(std::abs(shear_rate(p, 0, 7) - 2.0), 0.1);  // the outlier is inside this window
   EXPECT_TRUE(std::isnan(shear_rate(p, 3, 5)));  // stripe 3 and the empty stripe 4
-  EXPECT_NEAR(inertial_number(-2.0, 1.0, 0.25, 1.0), 4.0, 1e-15);
-  EXPECT_NEAR(inertial_number(0.1, 0.9, 0.25, 4.0), 0.1 * 0.9 / std::sqrt(0.0625), 1e-15);
+  // I = |gamma_dot| sqrt(m / P) (thesis Eq. 3.3), m the largest disk's mass.
+  EXPECT_NEAR(inertial_number(-2.0, M_PI / 4, 0.25), 2.0 * std::sqrt(M_PI), 1e-14);
+  EXPECT_NEAR(inertial_number(0.1, 4.0, 0.25), 0.1 * 4.0, 1e-15);
 }
 
 // Random disks fully inside [0, 8] with random (non-equilibrium) impulses: the stripe profile

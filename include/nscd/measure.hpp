@@ -25,6 +25,9 @@
 #include "nscd/contacts.hpp"
 #include "nscd/scene.hpp"
 
+#include <cmath>
+#include <string>
+#include <utility>
 #include <vector>
 
 namespace nscd {
@@ -143,9 +146,32 @@ struct WallFrictionAverage {
 double solid_fraction(const Scene &s, MPI_Comm comm, double area = 0);
 
 // Least-squares slope d vx / dy over the non-empty stripes with centres in [ya, yb]
-// (NaN with fewer than two), and I = |gamma_dot| d / sqrt(P / rho).
+// (NaN with fewer than two).
 double shear_rate(const StripeProfile &p, double ya, double yb);
-double inertial_number(double gamma_dot, double d, double P, double rho);
+// The thesis's inertial number (its Eq. 3.3): I = |gamma_dot| sqrt(m / P), m the mass of
+// the largest disk (pi/4 in the units of 5.3: d = 1, rho = 1).
+double inertial_number(double gamma_dot, double m_largest, double P);
+// The mass of the largest disk of the scene (the largest radius; the heaviest of those
+// when several share it), over all ranks.
+double largest_disk_mass(const Scene &s, MPI_Comm comm);
+
+// The shear cell's layers, heights measured from the bottom wall (ylo) of a sample of
+// height Ly: the bulk h < y - ylo < Ly - h and the two boundary layers within h of a wall
+// (thesis: h = 10). bulk_margin() clips h to Ly / 3 so that a thin cell keeps a bulk
+// (a 511-disk cell has Ly ~ 20).
+double bulk_margin(double h, double Ly);
+struct ShearLayers {
+  double h = 0;                        // the margin used (clipped)
+  double gamma_bulk = NAN;             // shear rate in the bulk (shear_rate)
+  double gamma_bottom = NAN, gamma_top = NAN;  // in the boundary layers
+  double I_bulk = NAN;                 // inertial_number of gamma_bulk
+  double I_boundary = NAN;             // of the mean |gamma| of the two boundary layers
+  StressParts bulk;                    // bulk_stress over the bulk
+  double mu_bulk = NAN;                // mu_eff(bulk), Eq. 5.6
+  double nu_bulk = NAN;                // solid fraction of the bulk stripes
+};
+// p: a stripe profile from the bottom wall (p.ylo) to the top wall (p.yhi).
+ShearLayers shear_layers(const StripeProfile &p, double h, double m_largest, double P);
 
 // Z = sum_i z_i / N, z_i = active contacts (rn > rn_min) of particle i, wall contacts
 // counted when `walls`. Rattlers: z_i < z_min; z_nr = sum of their z_i over the others
@@ -177,5 +203,98 @@ Histogram force_orientation(const Scene &s, const Contacts &c, MPI_Comm comm, in
 // P(N/<N>) of the normal forces N = rn/dt of the same contacts, bins on [0, xmax).
 Histogram normal_force_distribution(const Scene &s, const Contacts &c, MPI_Comm comm, int nbins,
                                     double xmax, double rn_min = 0, bool walls = false);
+
+// ---- Time series of the measurements (steady state, block-averaged errors) ----
+
+// A time average and its standard error. The error comes from blocks of `block`
+// consecutive samples, longer than the correlation time: block = ceil(6 tau) with tau the
+// integrated autocorrelation time, reduced to n / 8 when that leaves fewer than 8 blocks
+// (few_blocks then says the blocks are shorter than 6 tau and the error is a lower
+// estimate). NaN samples are left out.
+struct Estimate {
+  double mean = NAN, error = NAN;
+  long samples = 0;   // finite samples used
+  double tau = NAN;   // integrated autocorrelation time, in samples (0.5: uncorrelated)
+  long block = 0, blocks = 0;
+  bool few_blocks = false;
+};
+// tau = 1/2 + sum_{t=1}^{W} rho(t), the window W the first with W >= 5 tau(W) (Sokal);
+// NaN for fewer than 4 samples, 0.5 for a constant series.
+double autocorrelation_time(const std::vector<double> &x);
+// The block length the estimates use for n samples of correlation time tau.
+long block_length(double tau, long n);
+// Mean of x and its block error; block 0: block_length(autocorrelation_time(x), n).
+Estimate block_average(const std::vector<double> &x, long block = 0);
+// The ratio of time averages sum num / sum den (e.g. Eq. 5.7) with its block error by
+// the delta method: the block error of (num_i - R den_i) / mean(den). Samples where
+// either is NaN are left out.
+Estimate ratio_block_average(const std::vector<double> &num, const std::vector<double> &den,
+                             long block = 0);
+
+// Steady state of a run from its series (e.g. nu and mu_eff): the series are cut into
+// `windows` windows of w samples; the steady part starts at the first window start s
+// at which, for every series, (a) the mean of the window [s, s + w) agrees with the mean
+// of the rest [s + w, n) and (b) the two halves of [s, n) agree, each within z standard
+// errors (errors sigma sqrt(2 tau / length), sigma and tau of [s, n)): no drift across
+// successive windows within the error. At least two windows remain.
+struct SteadyState {
+  bool reached = false;
+  long start = 0;   // first steady sample (reached), else n / 2
+  long window = 0;  // w
+};
+SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, int windows = 10,
+                                double z = 3.0);
+
+// Time averages of a shear run, every sample counted. Scalars are kept per sample
+// (named series, NaN = missing); the wall forces as sums over the horizontal walls for
+// Eq. 5.7 (the ratio of the time averages, not the mean of the ratios); the stripe
+// profiles on a fixed grid anchored at the bottom wall (stripe k = [k dy, (k+1) dy) above
+// it, whatever the momentary Ly: a stripe cut by the top wall counts with its height) as
+// sums over chunks of `chunk` samples, so that a long run stays small.
+//   velocity (5.1): sum S v_x / sum S;  nu: sum S / sum Lx h;
+//   stress (5.2 per sample area): sum S sigma / sum Lx h; f(phi): counts per sample.
+class ShearAverages {
+public:
+  explicit ShearAverages(int chunk = 10) : chunk_(chunk > 0 ? chunk : 1) {}
+  // One sample: scalars (the same names in the same order every time), the profile from
+  // the bottom wall (p.ylo), the wall forces and f(phi) (may be empty).
+  void add(double time, const std::vector<std::pair<std::string, double>> &scalars,
+           const StripeProfile &p, const WallForces &wf, const Histogram &fphi);
+  long samples() const { return (long)time_.size(); }
+  int chunk() const { return chunk_; }
+  const std::vector<double> &time() const { return time_; }
+  const std::vector<std::string> &names() const { return names_; }
+  const std::vector<double> &series(const std::string &name) const;  // throws if unknown
+  const std::vector<double> &wall_ft() const { return ft_; }
+  const std::vector<double> &wall_fn() const { return fn_; }
+  // Estimates over the samples [start, n) (blocks of `block` samples; 0: from tau).
+  Estimate scalar(const std::string &name, long start = 0, long block = 0) const;
+  Estimate mu_wall(long start = 0, long block = 0) const;  // Eq. 5.7
+  Estimate wall_ft_avg(long start = 0, long block = 0) const;
+  Estimate wall_fn_avg(long start = 0, long block = 0) const;
+  // Profiles over the chunks from the first at or after `start` (block in samples,
+  // rounded to whole chunks).
+  struct Profiles {
+    long samples = 0;                         // samples in the chunks used
+    std::vector<double> y;                    // centre height above the bottom wall
+    std::vector<long> stripe_samples;         // samples that had the stripe
+    std::vector<Estimate> vx, nu, syy, sxy;
+    std::vector<Estimate> fphi;
+  };
+  Profiles profiles(long start = 0, long block = 0) const;
+
+private:
+  struct Chunk {
+    long n = 0;
+    std::vector<double> S, Svx, box, Syy, Sxy, boxy;
+    std::vector<long> count;
+    std::vector<double> fphi;
+  };
+  int chunk_;
+  std::vector<double> time_, ft_, fn_;
+  std::vector<std::string> names_;
+  std::vector<std::vector<double>> values_;
+  std::vector<Chunk> chunks_;
+};
 
 } // namespace nscd

@@ -405,9 +405,53 @@ double shear_rate(const StripeProfile &p, double ya, double yb)
   return n >= 2 && den > 0 ? (n * syv - sy * sv) / den : kNaN;
 }
 
-double inertial_number(double gamma_dot, double d, double P, double rho)
+double inertial_number(double gamma_dot, double m_largest, double P)
 {
-  return std::abs(gamma_dot) * d / std::sqrt(P / rho);
+  return std::abs(gamma_dot) * std::sqrt(m_largest / P);
+}
+
+double largest_disk_mass(const Scene &s, MPI_Comm comm)
+{
+  // (radius, mass) of the largest disk here, then the global maximum in that order.
+  struct { double r, m; } q{-1.0, 0.0};
+  for (PetscInt i = 0; i < s.p.n_native; ++i) {
+    const double r = s.p.r[i], m = s.p.m[i];
+    if (r > q.r || (r == q.r && m > q.m)) { q.r = r; q.m = m; }
+  }
+  double rmax = q.r;
+  MPI_Allreduce(MPI_IN_PLACE, &rmax, 1, MPI_DOUBLE, MPI_MAX, comm);
+  double m = q.r == rmax ? q.m : 0.0;
+  MPI_Allreduce(MPI_IN_PLACE, &m, 1, MPI_DOUBLE, MPI_MAX, comm);
+  return m;
+}
+
+double bulk_margin(double h, double Ly) { return std::max(0.0, std::min(h, Ly / 3.0)); }
+
+ShearLayers shear_layers(const StripeProfile &p, double h, double m_largest, double P)
+{
+  ShearLayers L;
+  const double Ly = p.yhi - p.ylo;
+  L.h = bulk_margin(h, Ly);
+  const double ya = p.ylo + L.h, yb = p.yhi - L.h;
+  L.gamma_bulk = shear_rate(p, ya, yb);
+  L.gamma_bottom = shear_rate(p, p.ylo, ya);
+  L.gamma_top = shear_rate(p, yb, p.yhi);
+  L.I_bulk = inertial_number(L.gamma_bulk, m_largest, P);
+  double g = 0; int n = 0;
+  for (double x : {L.gamma_bottom, L.gamma_top})
+    if (std::isfinite(x)) { g += std::abs(x); ++n; }
+  L.I_boundary = n > 0 ? inertial_number(g / n, m_largest, P) : kNaN;
+  if (!p.sc.empty()) {
+    L.bulk = bulk_stress(p, ya, yb);
+    L.mu_bulk = mu_eff(L.bulk);
+  }
+  double S = 0, A = 0;
+  for (int k = 0; k < p.size(); ++k) {
+    if (p.y[k] < ya || p.y[k] > yb) continue;
+    S += p.area[k]; A += p.width * p.h[k];
+  }
+  L.nu_bulk = A > 0 ? S / A : kNaN;
+  return L;
 }
 
 Coordination coordination(const Scene &s, const Contacts &c, MPI_Comm comm, double rn_min,
