@@ -52,6 +52,7 @@ struct RunOptions {
   PetscInt steady_windows = 10;  // windows of the steady-state detector
   double bulk_margin = 10;       // the bulk h < y < Ly - h (thesis: h = 10)
   PetscInt average_chunk = 10;   // samples per stored chunk of the profile averages
+  double velocity_ramp = 0;      // time over which the wall speeds go linearly to their targets
   PetscBool from_scratch = PETSC_FALSE;
   PetscBool error_if_not_converged = PETSC_FALSE;
   PetscBool quiet = PETSC_FALSE;
@@ -69,13 +70,14 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(NscdOptionsInt("-cd_output_every", "Steps between snapshots (0: first and last)", "", o->output_every, &o->output_every, &set));
   PetscCall(PetscOptionsString("-cd_summary", "JSON summary file", "", o->summary, o->summary, sizeof(o->summary), &set));
   PetscCall(PetscOptionsString("-cd_csv", "Per-step CSV (default: <output>.csv when -cd_output is set)", "", o->csv, o->csv, sizeof(o->csv), &set));
-  PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass are given)", "", o->load, o->load, sizeof(o->load), &set));
+  PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass/-cd_velocity are given)", "", o->load, o->load, sizeof(o->load), &set));
   PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
   PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
   PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift of nu and mu_eff over successive windows within their error) or fraction (after -cd_steady_fraction of the steps)", "", o->steady, o->steady, sizeof(o->steady), &set));
   PetscCall(NscdOptionsReal("-cd_steady_fraction", "With -cd_steady fraction: fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
   PetscCall(NscdOptionsInt("-cd_steady_windows", "Windows of the steady-state detector (-cd_steady auto)", "", o->steady_windows, &o->steady_windows, &set));
   PetscCall(NscdOptionsReal("-cd_bulk_margin", "Bulk h < y < Ly - h of mu_eff (5.6) and of I = gamma_dot sqrt(m/P) (m: the largest disk's mass; thesis h = 10, clipped to Ly/3); the boundary layers within h of the walls give I_boundary", "", o->bulk_margin, &o->bulk_margin, &set));
+  PetscCall(NscdOptionsReal("-cd_velocity_ramp", "Time T over which the wall speeds rise linearly to -cd_velocity (from the file's speeds with -cd_load, else from rest; 0: at once)", "", o->velocity_ramp, &o->velocity_ramp, &set));
   PetscCall(NscdOptionsInt("-cd_average_chunk", "Samples summed per stored chunk of the profile averages (memory; error blocks are whole chunks)", "", o->average_chunk, &o->average_chunk, &set));
   PetscCall(PetscOptionsBool("-cd_from_scratch", "Forget the impulses before every solve (forces from scratch)", "", o->from_scratch, &o->from_scratch, &set));
   PetscCall(PetscOptionsBool("-cd_error_if_not_converged", "Exit non-zero when a solve diverges or hits the sweep cap", "", o->error_if_not_converged, &o->error_if_not_converged, &set));
@@ -96,6 +98,7 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCheck(!std::strcmp(o->steady, "auto") || !std::strcmp(o->steady, "fraction"), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady %s: auto or fraction", o->steady);
   PetscCheck(o->steady_windows >= 3, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady_windows must be >= 3");
   PetscCheck(o->bulk_margin >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_bulk_margin must be >= 0");
+  PetscCheck(o->velocity_ramp >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_velocity_ramp must be >= 0");
   PetscCheck(o->average_chunk >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_average_chunk must be >= 1");
   if (!o->csv[0] && o->output[0]) PetscCall(PetscSNPrintf(o->csv, sizeof(o->csv), "%s.csv", o->output));
   PetscFunctionReturn(0);
@@ -162,6 +165,9 @@ PetscErrorCode Run()
   // memory and the decomposition's state (RestartState).
   RestartState restart;
   restart.partition = size > 1 ? dopt.type : "none";
+  // Wall speeds at the start of the run, the start of a -cd_velocity_ramp: the file's on a
+  // restart, rest on a fresh build (the particles then start at rest too).
+  std::vector<double> v_from(sim.scene.walls.size(), 0.0);
   if (ro.load[0]) {
     WarmStart warm;
     Scene loaded = sim.scene;
@@ -174,6 +180,8 @@ PetscErrorCode Run()
     SceneApplyMassRatio(sp, &sim.scene);  // -cd_mass_ratio scales the masses read from the file
     // The walls come from the file with their mu and mass; explicit -cd_mu_wall /
     // -cd_wall_mass replace them (docs/stability.md, limitation 2).
+    for (size_t w = 0; w < sim.scene.walls.size(); ++w) v_from[w] = sim.scene.walls[w].v_tangent;
+    v_from.resize(sim.scene.walls.size(), 0.0);
     std::string overridden;
     PetscCall(SceneApplyWallOptions(sp, &sim.scene, &overridden));
     if (!overridden.empty() && !ro.quiet)
@@ -192,6 +200,19 @@ PetscErrorCode Run()
       PetscCall(apply_warm_start(warm, c));
       sim.memory.store(c);
     }
+  }
+  // -cd_velocity_ramp: the target speeds now, the walls start at v_from.
+  std::vector<double> v_to(sim.scene.walls.size());
+  for (size_t w = 0; w < v_to.size(); ++w) v_to[w] = sim.scene.walls[w].v_tangent;
+  const double t_ramp0 = sim.scene.time;
+  auto ramp_walls = [&](double t) {
+    const double f = std::min(1.0, std::max(0.0, (t - t_ramp0) / ro.velocity_ramp));
+    for (size_t w = 0; w < v_to.size(); ++w) sim.scene.walls[w].v_tangent = v_from[w] + f * (v_to[w] - v_from[w]);
+  };
+  if (ro.velocity_ramp > 0) {
+    if (!ro.load[0])
+      for (PetscInt q = 0; q < sim.scene.p.size(); ++q) sim.scene.p.vx[q] = sim.scene.p.vy[q] = sim.scene.p.w[q] = 0;
+    ramp_walls(sim.scene.time);
   }
   t_build = MPI_Wtime() - t_build;
   PetscCall(sim.setup());
@@ -225,7 +246,7 @@ PetscErrorCode Run()
                                          "t_detect", "t_assemble", "t_solve", "t_integrate", "t_output", "mu_eff_stress",
                                          "mu_eff_wall", "solid_fraction", "wall_top_y", "boundary_fraction", "contact_imbalance",
                                          "time_imbalance", "sigma_T", "migrated", "bytes_per_sweep", "ghosts", "inertial_number",
-                                         "inertial_number_boundary", "wall_ft", "wall_fn"};
+                                         "inertial_number_boundary", "wall_ft", "wall_fn", "wall_top_vt"};
   if (ro.csv[0]) PetscCall(log.open(ro.csv, cols, PETSC_COMM_WORLD));
   ShearAverages avg((int)ro.average_chunk);
   double t_output = 0, t_measure = 0;
@@ -249,6 +270,7 @@ PetscErrorCode Run()
   const double t_run = MPI_Wtime();
   for (PetscInt k = 0; k < ro.steps; ++k) {
     if (ro.from_scratch) sim.clear_impulses();
+    if (ro.velocity_ramp > 0) ramp_walls(sim.scene.time + sim.scene.dt);  // the speed at the end of the step
     PetscCall(sim.step());
     if (sim.last.solve.status != SolveStatus::Converged) ++not_converged;
     if (ro.export_file[0] && (ro.export_step == sim.scene.step || (ro.export_step < 0 && k + 1 == ro.steps))) {
@@ -298,15 +320,15 @@ PetscErrorCode Run()
     if (out) PetscCall(write_snapshot());
     if (log.is_open()) {
       const StepRecord &r = sim.last;
-      double wall_top = NAN;
-      for (const Wall &wl : sim.scene.walls) if (wl.axis == 1 && wl.side == -1) wall_top = wl.pos;
+      double wall_top = NAN, wall_top_vt = NAN;
+      for (const Wall &wl : sim.scene.walls) if (wl.axis == 1 && wl.side == -1) { wall_top = wl.pos; wall_top_vt = wl.v_tangent; }
       DecomposeStats ds;
       if (dist) ds = dist->stats();
       PetscCall(log.row({(double)r.step, r.time, (double)r.contacts, (double)r.active, (double)r.solve.sweeps, (double)r.solve.status,
                          r.solve.error, r.solve.error_siconos, r.solve.crit_local, r.solve.crit_global, r.max_penetration,
                          r.max_coulomb, sim.kinetic_energy(), r.t_detect, r.t_assemble, r.t_solve, r.t_integrate, t_output, mu_s, mu_w,
                          nu, wall_top, ds.boundary_fraction, ds.contact_imbalance, ds.time_imbalance, ds.sigma_T,
-                         (double)ds.migrated, ds.bytes_per_sweep, (double)ds.ghosts, I_bulk, I_bound, wall_ft, wall_fn}));
+                         (double)ds.migrated, ds.bytes_per_sweep, (double)ds.ghosts, I_bulk, I_bound, wall_ft, wall_fn, wall_top_vt}));
     }
     if (!ro.quiet && (k % std::max<PetscInt>(1, ro.steps / 10) == 0 || k + 1 == ro.steps))
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "step %6" PetscInt_FMT " t %9.3f contacts %7" PetscInt_FMT " sweeps %5" PetscInt_FMT " %-10s error %.2e pen %.2e mu_eff %.3f/%.3f\n",

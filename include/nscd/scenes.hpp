@@ -46,6 +46,7 @@ struct SceneParams {
   // explicitly (SceneApplyWallOptions applies them to walls read by -cd_load).
   bool mu_wall_set = false;
   bool wall_mass_set = false;
+  bool velocity_set = false;  // -cd_velocity given: sets the horizontal walls' speeds on -cd_load
 };
 
 typedef PetscErrorCode (*SceneBuilder)(const SceneParams &, Scene *);
@@ -66,7 +67,9 @@ PetscInt SceneApplyMassRatio(const SceneParams &sp, Scene *s);
 // For a scene restarted from a file (-cd_load), whose walls come with their own mu and
 // mass: an explicit -cd_mu_wall (sp.mu_wall_set) sets the mu of every wall, an explicit
 // -cd_wall_mass (sp.wall_mass_set, must be > 0) the mass of the free walls (those with a
-// finite mass). Without either nothing changes. *what (may be null) gets a one-line
+// finite mass), an explicit -cd_velocity (sp.velocity_set) the tangential speeds of the
+// horizontal walls: -V for a bottom wall (side +1), +V for a top wall (side -1). Without
+// any of them nothing changes. *what (may be null) gets a one-line
 // description of what was overridden, empty when nothing was.
 PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::string *what);
 

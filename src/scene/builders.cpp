@@ -241,7 +241,8 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   if (set) sp->mu_wall_set = true;
   PetscCall(NscdOptionsReal("-cd_mu_roll", "Rolling friction mu_r (length; 0 = off)", "SceneBuild", sp->mu_roll, &sp->mu_roll, &set));
   PetscCall(NscdOptionsReal("-cd_pressure", "Confining pressure P", "SceneBuild", sp->pressure, &sp->pressure, &set));
-  PetscCall(NscdOptionsReal("-cd_velocity", "Wall velocity V (shear: walls at -V and +V)", "SceneBuild", sp->velocity, &sp->velocity, &set));
+  PetscCall(NscdOptionsReal("-cd_velocity", "Wall velocity V (shear: walls at -V and +V; given with -cd_load: replaces the file's wall speeds)", "SceneBuild", sp->velocity, &sp->velocity, &set));
+  if (set) sp->velocity_set = true;
   PetscCall(NscdOptionsReal("-cd_force", "Force F (chain plate, lattice outer disks)", "SceneBuild", sp->force, &sp->force, &set));
   PetscCall(NscdOptionsReal("-cd_aspect", "Lx/Ly of packings", "SceneBuild", sp->aspect, &sp->aspect, &set));
   PetscCall(NscdOptionsReal("-cd_dmin", "Smallest diameter over the largest (polydispersity)", "SceneBuild", sp->dmin, &sp->dmin, &set));
@@ -325,6 +326,21 @@ PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::strin
       ++nfree;
     }
     std::snprintf(buf, sizeof(buf), "%s-cd_wall_mass %g on %d free wall(s)", msg.empty() ? "" : "; ", sp.wall_mass, nfree);
+    msg += buf;
+    if (!was.empty()) msg += " (was " + was + ")";
+  }
+  if (sp.velocity_set) {
+    PetscCheck(std::isfinite(sp.velocity), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_velocity %g must be finite", sp.velocity);
+    std::string was;
+    int nh = 0;
+    for (Wall &w : s->walls) {
+      if (w.axis != 1) continue;
+      std::snprintf(buf, sizeof(buf), "%s%s %g", was.empty() ? "" : ", ", w.name.c_str(), w.v_tangent);
+      was += buf;
+      w.v_tangent = w.side > 0 ? -sp.velocity : +sp.velocity;
+      ++nh;
+    }
+    std::snprintf(buf, sizeof(buf), "%s-cd_velocity %g on %d horizontal wall(s) (bottom -V, top +V)", msg.empty() ? "" : "; ", sp.velocity, nh);
     msg += buf;
     if (!was.empty()) msg += " (was " + was + ")";
   }
