@@ -42,6 +42,11 @@ struct SceneParams {
   double prep_solver_tol = 1e-3; // natural-map tolerance during preparation
   double prep_mu = 0.0;          // friction during preparation (thesis 5.2: frictionless)
   PetscBool prep_monitor = PETSC_FALSE;
+  // Preparation of the shear cell: "thesis" (5.2: horizontal filling at fixed Ly against
+  // a vertical wall under a gravity along -x, then a piston at sigma_xx = P; Lx from it)
+  // or "vertical" (the packing's compression by the top wall).
+  std::string shear_prep = "thesis";
+  double prep_gravity = 0.1;  // the filling's gravity along -x (thesis preparation)
   // Set by SceneParamsFromCommandLine when -cd_mu_wall / -cd_wall_mass were given
   // explicitly (SceneApplyWallOptions applies them to walls read by -cd_load).
   bool mu_wall_set = false;
@@ -80,6 +85,16 @@ PetscErrorCode SceneApplyWallOptions(const SceneParams &sp, Scene *s, std::strin
 // came to rest it prints a one-line warning (stdout, rank 0) and sets s->prep_capped;
 // s->prep_steps (and *steps_used) is the number of steps taken.
 PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt *steps_used);
+
+// The thesis's preparation of the shear cell (5.2): Ly = sqrt(area / aspect) fixed between
+// fixed horizontal walls, the disks placed loosely and settled frictionless (sp.prep_mu)
+// against a fixed left wall under the gravity sp.prep_gravity along -x (until at rest or
+// 100 prep_tol per disk, or sp.prep_steps), then gravity off and a piston on the free surface pushing with
+// sigma_xx = P (force P Ly) until at rest (same criterion and cap); Lx = the piston's
+// position. The vertical walls are then removed and the box made periodic in x; the
+// result has the layout of BuildCompressedPacking (walls[0] bottom, fixed; walls[1] top
+// under P Lx with its mass), at rest at time 0. prep_steps counts both phases.
+PetscErrorCode BuildHorizontalFilling(const SceneParams &sp, Scene *s, PetscInt *steps_used);
 
 } // namespace nscd
 

@@ -99,7 +99,10 @@ PetscErrorCode BuildPacking(const SceneParams &sp, Scene *s)
 PetscErrorCode BuildShear(const SceneParams &sp, Scene *s)
 {
   PetscFunctionBeginUser;
-  PetscCall(BuildCompressedPacking(sp, s, nullptr));
+  PetscCheck(sp.shear_prep == "thesis" || sp.shear_prep == "vertical", PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+             "-cd_shear_prep %s: thesis or vertical", sp.shear_prep.c_str());
+  if (sp.shear_prep == "thesis") PetscCall(BuildHorizontalFilling(sp, s, nullptr));
+  else PetscCall(BuildCompressedPacking(sp, s, nullptr));
   s->mat.mu_p = sp.mu;
   // Both walls under the pressure, free in y, moving at -V (bottom) and +V (top); the
   // granular layer starts with the linear profile from -V to +V (5.2).
@@ -202,6 +205,118 @@ PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt 
   PetscFunctionReturn(0);
 }
 
+namespace {
+
+// Steps sim until at rest (kinetic energy per disk below tol and the free wall `iw`, if
+// any, slower than 1e-3, for 10 steps after at least `min_steps`) or `cap` steps; returns
+// the steps taken, *capped when the cap ended it.
+PetscErrorCode settle(Simulation &sim, const SceneParams &sp, double tol, int iw, PetscInt min_steps, const char *phase, PetscInt *steps, bool *capped)
+{
+  PetscFunctionBeginUser;
+  PetscInt k = 0, calm = 0;
+  double ke = 0;
+  const PetscInt n = std::max<PetscInt>(1, sim.scene.p.size());
+  for (k = 0; k < sp.prep_steps; ++k) {
+    PetscCall(sim.step());
+    ke = sim.kinetic_energy() / n;
+    const double vw = iw >= 0 ? std::abs(sim.scene.walls[iw].v_normal) : 0.0;
+    if (sp.prep_monitor && k % 100 == 0)
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  prep %s step %5" PetscInt_FMT " ke/n %.3e wall %.4f v %.3e sweeps %" PetscInt_FMT "\n", phase, k, ke,
+                            iw >= 0 ? sim.scene.walls[iw].pos : NAN, vw, sim.last.solve.sweeps));
+    calm = (ke < tol && vw < 1e-3) ? calm + 1 : 0;
+    if (calm >= 10 && k > min_steps) break;
+  }
+  *capped = sp.prep_steps > 0 && k >= sp.prep_steps;
+  if (*capped)
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                          "warning: packing preparation (%s) stopped at the -cd_prep_steps cap %" PetscInt_FMT
+                          " before the packing came to rest (kinetic energy per disk %.3e, needed %g); raise -cd_prep_steps\n",
+                          phase, sp.prep_steps, ke, tol));
+  *steps = k;
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode BuildHorizontalFilling(const SceneParams &sp, Scene *s, PetscInt *steps_used)
+{
+  PetscFunctionBeginUser;
+  const double area = kMeanDiskArea * sp.n / 0.82;
+  const double Ly = std::sqrt(area / sp.aspect), Lx_est = area / Ly;
+  PetscCheck(Lx_est >= 4.0 && Ly >= 2.2, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+             "A shear cell of %" PetscInt_FMT " disks with aspect %g is narrower than 4 diameters or lower than 2.2: use more disks or another -cd_aspect", sp.n, sp.aspect);
+  // Loose placement: rows across the fixed height Ly, columns along x from the left wall.
+  std::mt19937_64 rng(sp.seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  const PetscInt nrow = std::max((PetscInt)1, (PetscInt)std::floor(Ly / 1.1));
+  const double sy = Ly / nrow, sx = 1.1;
+  const PetscInt ncol = (sp.n + nrow - 1) / nrow;
+  const double L0 = ncol * sx + 1.0;
+  s->box = Box{0.0, L0, 0.0, Ly, false};
+  for (PetscInt k = 0; k < sp.n; ++k) {
+    const double r = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
+    const double jx = 0.5 * (sx - 2 * r) * (2 * U(rng) - 1), jy = 0.5 * (sy - 2 * r) * (2 * U(rng) - 1);
+    (void)U(rng);  // (the same 3 numbers per disk as place_loose)
+    s->p.add_disk(k, 0.05 + (k / nrow + 0.5) * sx + jx, (k % nrow + 0.5) * sy + jy, r, s->mat.rho);
+  }
+  s->walls.push_back(make_wall("bottom", 1, +1, 0.0, sp.prep_mu));
+  s->walls.push_back(make_wall("top", 1, -1, Ly, sp.prep_mu));
+  s->walls.push_back(make_wall("left", 0, +1, 0.0, sp.prep_mu));
+  s->walls.push_back(make_wall("piston", 0, -1, L0, sp.prep_mu));  // fixed, far, while the disks settle
+  s->pressure = sp.pressure;
+  s->dt = sp.dt;
+  s->n_global = sp.n;
+  s->p.n_native = s->p.size();
+  Simulation sim;
+  sim.comm = PETSC_COMM_SELF;  // every rank prepares the whole scene by itself
+  sim.scene = *s;
+  sim.scene.mat.mu_p = sp.prep_mu;
+  sim.scene.gx = -sp.prep_gravity;
+  sim.solver.max_sweeps = sp.prep_sweeps;
+  sim.solver.convergence = Convergence::Natural;
+  sim.solver.tol = sp.prep_solver_tol;
+  sim.solver.check_interval = 5;
+  sim.solver.seed = sp.seed;
+  PetscCall(sim.setup());
+  // 1. Settle against the left wall under the gravity along -x.
+  PetscInt k1 = 0, k2 = 0;
+  bool cap1 = false, cap2 = false;
+  // Settled: kinetic energy per disk below 100 -cd_prep_tol (under gravity the disks keep
+  // creeping at the solver's tolerance); the piston then brings the packing to rest.
+  if (sp.prep_steps > 0) PetscCall(settle(sim, sp, 100 * sp.prep_tol, -1, 50, "filling", &k1, &cap1));
+  // 2. Gravity off; the piston on the free surface, pushing with sigma_xx = P.
+  sim.scene.gx = 0;
+  Wall &piston = sim.scene.walls[3];
+  double xmax = 0;
+  for (PetscInt q = 0; q < sim.scene.p.size(); ++q) xmax = std::max(xmax, sim.scene.p.x[q] + sim.scene.p.r[q]);
+  piston.pos = xmax + 1e-3;
+  piston.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Ly / 0.9;
+  piston.force = -sp.pressure * Ly;
+  piston.v_normal = 0;
+  sim.scene.box.xhi = piston.pos + 1.0;
+  if (sp.prep_steps > 0) PetscCall(settle(sim, sp, sp.prep_tol, 3, 20, "piston", &k2, &cap2));
+  // 3. Lx from the piston; vertical walls off; periodic in x; the top wall under P Lx.
+  *s = sim.scene;
+  const double Lx = s->walls[3].pos - s->walls[2].pos;
+  s->walls.resize(2);
+  s->box = Box{0.0, Lx, 0.0, Ly, true};
+  for (PetscInt q = 0; q < s->p.size(); ++q) {
+    s->p.x[q] = s->box.wrap_x(s->p.x[q]);
+    s->p.vx[q] = s->p.vy[q] = s->p.w[q] = 0;
+  }
+  s->gx = s->gy = 0;
+  Wall &top = s->walls[1];
+  top.mass = sp.wall_mass > 0 ? sp.wall_mass : kMeanDiskArea * s->mat.rho * Lx / 0.9;
+  top.force = -sp.pressure * Lx;
+  top.v_normal = 0;
+  s->time = 0;
+  s->step = 0;
+  s->prep_steps = k1 + k2;
+  s->prep_capped = cap1 || cap2;
+  if (steps_used) *steps_used = k1 + k2;
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode SceneRegister(const char *name, SceneBuilder fn)
 {
   PetscFunctionBeginUser;
@@ -258,6 +373,11 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   PetscCall(NscdOptionsReal("-cd_prep_mu", "Friction during preparation (0: frictionless, denser, slower to settle)", "SceneBuild", sp->prep_mu, &sp->prep_mu, &set));
   PetscCall(NscdOptionsInt("-cd_prep_sweeps", "Sweep cap during preparation", "SceneBuild", sp->prep_sweeps, &sp->prep_sweeps, &set));
   PetscCall(PetscOptionsBool("-cd_prep_monitor", "Print the compression", "SceneBuild", sp->prep_monitor, &sp->prep_monitor, &set));
+  char prep[32];
+  PetscCall(PetscStrncpy(prep, sp->shear_prep.c_str(), sizeof(prep)));
+  PetscCall(PetscOptionsString("-cd_shear_prep", "Preparation of the shear cell: thesis (5.2: horizontal filling at fixed Ly against a vertical wall under a gravity along -x, then a piston at sigma_xx = P fixes Lx) or vertical (compression by the top wall, as packing)", "SceneBuild", prep, prep, sizeof(prep), &set));
+  sp->shear_prep = prep;
+  PetscCall(NscdOptionsReal("-cd_prep_gravity", "Gravity along -x of the thesis preparation's filling", "SceneBuild", sp->prep_gravity, &sp->prep_gravity, &set));
   PetscOptionsEnd();
   sp->name = name;
   sp->seed = (std::uint64_t)seed;
@@ -268,9 +388,10 @@ PetscErrorCode SceneParamsView(const SceneParams &sp)
 {
   PetscFunctionBeginUser;
   PetscCall(PetscPrintf(PETSC_COMM_WORLD,
-                        "  scene %s n %" PetscInt_FMT " dt %g mu %g mu_wall %g mu_roll %g pressure %g velocity %g force %g aspect %g dmin %g wall_mass %g mass_ratio %g heavy_fraction %g seed %llu\n",
+                        "  scene %s n %" PetscInt_FMT " dt %g mu %g mu_wall %g mu_roll %g pressure %g velocity %g force %g aspect %g dmin %g wall_mass %g mass_ratio %g heavy_fraction %g seed %llu%s%s\n",
                         sp.name.c_str(), sp.n, sp.dt, sp.mu, sp.mu_wall, sp.mu_roll, sp.pressure, sp.velocity, sp.force, sp.aspect,
-                        sp.dmin, sp.wall_mass, sp.mass_ratio, sp.heavy_fraction, (unsigned long long)sp.seed));
+                        sp.dmin, sp.wall_mass, sp.mass_ratio, sp.heavy_fraction, (unsigned long long)sp.seed,
+                        sp.name == "shear" ? " shear_prep " : "", sp.name == "shear" ? sp.shear_prep.c_str() : ""));
   PetscFunctionReturn(0);
 }
 
@@ -428,6 +549,7 @@ PetscErrorCode SceneBuild(const SceneParams &sp, Scene *s)
   PetscCheck(sp.wall_mass >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_wall_mass %g must be >= 0", sp.wall_mass);
   PetscCheck(sp.mass_ratio > 0 && std::isfinite(sp.mass_ratio), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_mass_ratio %g must be positive", sp.mass_ratio);
   PetscCheck(sp.heavy_fraction >= 0 && sp.heavy_fraction <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_heavy_fraction %g must lie in [0, 1]", sp.heavy_fraction);
+  PetscCheck(sp.prep_gravity > 0 && std::isfinite(sp.prep_gravity), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_prep_gravity %g must be positive", sp.prep_gravity);
   PetscCall(check_memory(sp));
   *s = Scene();
   s->name = sp.name;

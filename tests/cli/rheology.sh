@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The shear cell's measurements in nscd-sim (issue 15): every sample enters the summary
 # (with its error bar and the steady state), the bulk margin is clipped with a note in a
-# thin cell, -cd_load followed by a new -cd_velocity applies the new wall speed (the
+# thin cell, the thesis's preparation is the default, -cd_load followed by a new -cd_velocity applies the new wall speed (the
 # file's speed was kept before), -cd_velocity_ramp rises linearly, on 1 and 2 ranks.
 set -u
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
@@ -56,8 +56,26 @@ for x in r:
     t = float(x['time']); want = 0.5 + 1.5 * min(1.0, (t - t0) / 0.2)
     ok &= abs(float(x['wall_top_vt']) - want) < 1e-9
 sys.exit(0 if ok and len(r) == 20 else 1)"
-# 3. Options out of range.
-for bad in "-cd_bulk_margin -1" "-cd_steady sometimes" "-cd_velocity_ramp -2" "-cd_steady_windows 2"; do
+# 3. The shear cell's preparation: the thesis's (5.2, the default) fixes Ly = sqrt(A) and
+#    finds Lx with the piston; vertical fixes Lx = sqrt(A). A = 100 * 0.6388 / 0.82.
+for prep in thesis vertical; do
+  "$SIM" -cd_scene shear -cd_n 100 -cd_steps 1 -cd_shear_prep $prep -cd_summary "$T/p_$prep.json" > "$T/p_$prep.log" 2>&1 || { echo "FAIL: prep $prep"; fail=1; }
+done
+check "the default is the thesis's preparation; vertical kept" "
+import json, math, re, sys
+A = math.sqrt(100 * 0.6388 / 0.82)
+def box(f):
+    m = re.search(r'box \[([-0-9.e]+), ([-0-9.e]+)\] x \[([-0-9.e]+), ([-0-9.e]+)\] periodic in x', open(f).read())
+    return [float(v) for v in m.groups()]
+t, v = box('$T/p_thesis.log'), box('$T/p_vertical.log')
+ok = 'shear_prep thesis' in open('$T/p_thesis.log').read()
+ok &= abs(t[3] - t[2] - A) < 1e-4 and abs(v[1] - v[0] - A) < 1e-4 and abs(t[1] - t[0] - A) > 1e-2
+for p in ('thesis', 'vertical'):
+    s = json.load(open('$T/p_%s.json' % p))
+    ok &= not s['prep_capped'] and s['max_penetration'] < 1e-3 and s['status_last'] in ('converged', 'max_sweeps')
+sys.exit(0 if ok else 1)"
+# 4. Options out of range.
+for bad in "-cd_bulk_margin -1" "-cd_steady sometimes" "-cd_velocity_ramp -2" "-cd_steady_windows 2" "-cd_shear_prep sideways" "-cd_prep_gravity 0"; do
   "$SIM" -cd_scene shear -cd_n 60 -cd_steps 1 $bad > "$T/bad.log" 2>&1 && { echo "FAIL: $bad accepted"; fail=1; } || echo "ok: $bad refused: $(grep -m1 -o -- "-cd_[a-z_]* [^ ]* *[a-z(].*" "$T/bad.log" | cut -c1-80)"
 done
 exit $fail
