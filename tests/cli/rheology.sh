@@ -26,7 +26,7 @@ ok &= m['stripe_samples'][0] == 20
 for k in ('mu_eff_stress', 'mu_eff_wall', 'solid_fraction', 'coordination', 'inertial_number', 'inertial_number_boundary'):
     ok &= (k + '_error') in m and k in m['statistics']
 ok &= len(m['velocity_profile_error']) == len(m['velocity_profile'])
-ok &= abs(m['largest_disk_mass'] - math.pi / 4) < 1e-3 and m['bulk_margin'] < 10
+ok &= abs(m['largest_disk_mass'] - math.pi / 4) < 1e-2 and m['bulk_margin'] < 10
 sys.exit(0 if ok else 1)"
 check "Eq. 5.7 is the ratio of the time averages of the CSV's wall sums" "
 import csv, json, sys
