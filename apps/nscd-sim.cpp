@@ -73,8 +73,10 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass/-cd_velocity are given)", "", o->load, o->load, sizeof(o->load), &set));
   PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
   PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
-  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift of nu and mu_eff over successive windows within their error) or fraction (after -cd_steady_fraction of the steps)", "", o->steady, o->steady, sizeof(o->steady), &set));
+  PetscBool steady_set = PETSC_FALSE;
+  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift of nu and mu_eff over successive windows within their error) or fraction (after -cd_steady_fraction of the steps; the default when only -cd_steady_fraction is given)", "", o->steady, o->steady, sizeof(o->steady), &steady_set));
   PetscCall(NscdOptionsReal("-cd_steady_fraction", "With -cd_steady fraction: fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
+  if (set && !steady_set) PetscCall(PetscStrncpy(o->steady, "fraction", sizeof(o->steady)));  // today's recipes keep their rule
   PetscCall(NscdOptionsInt("-cd_steady_windows", "Windows of the steady-state detector (-cd_steady auto)", "", o->steady_windows, &o->steady_windows, &set));
   PetscCall(NscdOptionsReal("-cd_bulk_margin", "Bulk h < y < Ly - h of mu_eff (5.6) and of I = gamma_dot sqrt(m/P) (m: the largest disk's mass; thesis h = 10, clipped to Ly/3); the boundary layers within h of the walls give I_boundary", "", o->bulk_margin, &o->bulk_margin, &set));
   PetscCall(NscdOptionsReal("-cd_velocity_ramp", "Time T over which the wall speeds rise linearly to -cd_velocity (from the file's speeds with -cd_load, else from rest; 0: at once)", "", o->velocity_ramp, &o->velocity_ramp, &set));

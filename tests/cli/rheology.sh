@@ -35,6 +35,13 @@ r = [x for x in csv.DictReader(open('$T/s.csv')) if x['wall_fn'] not in ('nan', 
 ft = sum(float(x['wall_ft']) for x in r); fn = sum(float(x['wall_fn']) for x in r)
 sys.exit(0 if len(r) == 20 and abs(m['mu_eff_wall'] - ft / fn) < 1e-9 else 1)"
 
+# -cd_steady_fraction alone keeps the old rule (the recipes that give it).
+"$SIM" -cd_scene shear -cd_n 60 -cd_steps 40 -cd_measure_every 2 -cd_steady_fraction 0.5 -cd_summary "$T/f.json" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: run f"; fail=1; }
+check "-cd_steady_fraction 0.5 alone: fraction mode, the last 10 of 20 samples" "
+import json, sys
+m = json.load(open('$T/f.json'))['measurements']
+sys.exit(0 if m['steady_state']['mode'] == 'fraction' and m['samples'] == 10 else 1)"
+
 # 2. A restart with a new -cd_velocity (1 and 2 ranks), at once and with a ramp.
 "$SIM" -cd_scene shear -cd_n 100 -cd_steps 10 -cd_velocity 0.5 -cd_output "$T/a" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: run a"; fail=1; }
 for np in 1 2; do
