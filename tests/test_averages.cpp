@@ -5,7 +5,7 @@
 // with m the largest disk's mass, the bulk margin h and its clipping, block-averaged errors
 // of a correlated series against the exact value, and the steady-state detector on
 // synthetic series (stationary, an exponential transient, a ramp).
-#include "nscd/measure.hpp"
+#include "nscd/measure/measure.hpp"
 #include "nscd_test.hpp"
 
 #include <cmath>

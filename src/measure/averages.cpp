@@ -1,7 +1,7 @@
 // Time series of the measurements (measure.hpp): autocorrelation time, block-averaged
 // errors, the ratio of time averages (Eq. 5.7), the steady-state detector and the time
 // averages of a shear run on a stripe grid anchored at the bottom wall.
-#include "nscd/measure.hpp"
+#include "nscd/measure/measure.hpp"
 
 #include <algorithm>
 #include <cmath>
