@@ -260,6 +260,7 @@ TEST(Distributed, ShearMigrationConservesAndMatchesOneRank)
   sp.n = 200;
   sp.dt = 0.02;
   sp.aspect = 2.0;  // wider than high: strips cut along x, across the periodic wrap
+  sp.velocity = 2.0;  // walls fast enough that disks cross the cuts within the few steps
   Scene base;
   ImpulseMemory mem;
   ASSERT_EQ(WarmScene(sp, 1e-8, &base, &mem), 0);
@@ -270,7 +271,7 @@ TEST(Distributed, ShearMigrationConservesAndMatchesOneRank)
     o.repartition_interval = 5;  // metis: repartition every 5 steps
     o.repartition_imbalance = 1.0;
     StepCheck chk;
-    ASSERT_EQ(RunPacking(o, nscd_test::sized<PetscInt>(20, 8), base, mem, 1e-8, &chk), 0);
+    ASSERT_EQ(RunPacking(o, nscd_test::sized<PetscInt>(20, 12), base, mem, 1e-8, &chk), 0);
     PetscPrintf(PETSC_COMM_WORLD, "shear %-6s ranks %d: migrated %d, rebalances %d, repartitions %d, p max %.3f, max |x - x_1rank| %.2e\n",
                 type, world_size(), (int)chk.migrated, (int)chk.rebalances, (int)chk.repartitions, chk.p_max, chk.max_dx);
     NSCD_EXPECT_ALL(chk.ids_ok);

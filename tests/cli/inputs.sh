@@ -37,10 +37,15 @@ expect_fail 25 "error on rank 1: injected fault" env NSCD_FAULT_RANK=1 NSCD_ERRO
 
 # 3. Out of memory: refused before the build from the estimate, or a clean message when an
 #    allocation fails later (this ended in std::bad_alloc's backtrace).
+if [ -n "${NSCD_SANITIZE:-}" ]; then
+  # AddressSanitizer maps terabytes of shadow memory at start: it cannot run under ulimit -v.
+  echo "SKIP: the ulimit -v cases under the sanitizer (AddressSanitizer needs its shadow memory)"
+else
 expect_fail 20 "cannot allocate .* GiB for scene chain with 2147483647 disks" \
   bash -c "ulimit -v 3000000; exec $SIM -cd_scene chain -cd_n 2147483647"
 expect_fail 60 "out of memory|cannot allocate" \
   bash -c "ulimit -v 3000000; exec $SIM -cd_scene chain -cd_n 5000000 -cd_steps 1"
+fi
 
 # 4. Integers that do not fit PetscInt (32-bit here) are refused, not wrapped (-cd_n
 #    4294967312 ran 16 disks, -cd_steps 4294967298 two steps).
