@@ -50,13 +50,18 @@ static PetscErrorCode Run()
   PetscInt sizes[16] = {1000, 10000, 100000, 1000000}, nsizes = 16, sweeps = 20, nsteps = 1;
   char orders_s[256] = "fixed,blocked,random", csv[PETSC_MAX_PATH_LEN] = "";
   PetscBool set;
-  for (const char *o : {"-cd_bench_sizes", "-cd_bench_sweeps", "-cd_bench_steps"}) PetscCall(OptionsCheckIntText(PETSC_COMM_WORLD, o));
-  PetscCall(PetscOptionsGetIntArray(nullptr, nullptr, "-cd_bench_sizes", sizes, &nsizes, &set));
+  char base_path[PETSC_MAX_PATH_LEN] = "";
+  // The bench's own options, in a block so that -help lists them (docs/options.md).
+  PetscCall(OptionsCheckIntText(PETSC_COMM_WORLD, "-cd_bench_sizes"));
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Benchmark options", "nscd-bench");
+  PetscCall(PetscOptionsIntArray("-cd_bench_sizes", "Disk counts: the base packing is tiled in x to each", "", sizes, &nsizes, &set));
   if (!set) nsizes = 4;
-  PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_bench_sweeps", &sweeps, nullptr));
-  PetscCall(PetscOptionsGetString(nullptr, nullptr, "-cd_bench_orders", orders_s, sizeof(orders_s), nullptr));
-  PetscCall(PetscOptionsGetString(nullptr, nullptr, "-cd_bench_csv", csv, sizeof(csv), nullptr));
-  PetscCall(PetscOptionsGetInt(nullptr, nullptr, "-cd_bench_steps", &nsteps, nullptr));
+  PetscCall(NscdOptionsInt("-cd_bench_sweeps", "Sweeps per step (exactly; no convergence checks)", "", sweeps, &sweeps, nullptr));
+  PetscCall(PetscOptionsString("-cd_bench_orders", "Sweep orders to time (comma-separated: fixed, blocked, random)", "", orders_s, orders_s, sizeof(orders_s), nullptr));
+  PetscCall(PetscOptionsString("-cd_bench_csv", "CSV file of the figures", "", csv, csv, sizeof(csv), nullptr));
+  PetscCall(NscdOptionsInt("-cd_bench_steps", "Steps per size (figures: mean over steps 2..n of the per-step maximum over ranks)", "", nsteps, &nsteps, nullptr));
+  PetscCall(PetscOptionsString("-cd_bench_base", "Read the base packing from PATH.h5 if it exists, else build it and write it there", "", base_path, base_path, sizeof(base_path), nullptr));
+  PetscOptionsEnd();
   PetscCheck(nsteps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_bench_steps must be >= 1");
   PetscCheck(sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_bench_sweeps must be >= 1");
   PetscMPIInt size;
@@ -71,8 +76,6 @@ static PetscErrorCode Run()
   Scene base;
   // -cd_bench_base PATH: the compressed base packing is read from PATH.h5 when that file
   // exists, else built and written there (the compression is most of a short bench's time).
-  char base_path[PETSC_MAX_PATH_LEN] = "";
-  PetscCall(PetscOptionsGetString(nullptr, nullptr, "-cd_bench_base", base_path, sizeof(base_path), nullptr));
   PetscBool have_base = PETSC_FALSE;
   if (base_path[0]) PetscCall(PetscTestFile((std::string(base_path) + ".h5").c_str(), 'r', &have_base));
   if (have_base) {
