@@ -32,17 +32,6 @@ static const char help[] =
 
 namespace {
 
-// Broadcasts a string from rank 0.
-PetscErrorCode bcast_string(MPI_Comm comm, std::string *s)
-{
-  PetscFunctionBeginUser;
-  int n = (int)s->size();
-  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
-  s->resize(n);
-  if (n > 0) PetscCallMPI(MPI_Bcast(&(*s)[0], n, MPI_CHAR, 0, comm));
-  PetscFunctionReturn(0);
-}
-
 int g_argc = 0;
 char **g_argv = nullptr;
 
@@ -91,7 +80,7 @@ PetscErrorCode run()
     if (msg.empty() && guess && given.r.size() != prob.q.size())
       msg = std::string(file) + ": -cd_guess given but the file has no /solution/r of the right size";
   }
-  PetscCall(bcast_string(comm, &msg));
+  PetscCall(nscd::BcastString(comm, &msg));
   PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_READ, "%s", msg.c_str());
   nscd::AssembledProblem P;
   PetscCall(nscd::assembled_from_fclib(comm, rank == 0 ? &prob : nullptr, metis, &P));
@@ -123,7 +112,7 @@ PetscErrorCode run()
     PetscCall(nscd::assembled_gather_original(P, u, &sol.u));
     std::string err;
     if (rank == 0) err = nscd::fclib_write_local(save, prob, &sol);
-    PetscCall(bcast_string(comm, &err));
+    PetscCall(nscd::BcastString(comm, &err));
     PetscCheck(err.empty(), comm, PETSC_ERR_FILE_WRITE, "%s", err.c_str());
   }
   PetscCall(VecDestroy(&r));

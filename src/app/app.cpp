@@ -37,11 +37,12 @@ int RunApp(int argc, char **argv, const char *help, const char *app, PetscErrorC
   std::string what;  // the message of an exception
   // Fault injection for the tests (tests/cli/inputs.sh): NSCD_FAULT_RANK=r makes rank r fail
   // alone at the start, as a local check would, while the others go on into collectives.
-  PetscMPIInt me = 0;
-  MPI_Comm_rank(PETSC_COMM_WORLD, &me);
+  PetscMPIInt rank = 0, size = 1;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
+  MPI_Comm_size(PETSC_COMM_WORLD, &size);
   const char *fault = std::getenv("NSCD_FAULT_RANK");
   try {
-    if (fault && std::atoi(fault) == (int)me) {
+    if (fault && std::atoi(fault) == (int)rank) {
       ierr = PETSC_ERR_LIB;
       what = "injected fault (NSCD_FAULT_RANK)";
     } else ierr = body();
@@ -67,9 +68,6 @@ int RunApp(int argc, char **argv, const char *help, const char *app, PetscErrorC
   // (a local check, an allocation) would otherwise leave the others waiting forever in
   // their next collective: when they do not arrive within error_wait_seconds() it aborts
   // the job instead.
-  PetscMPIInt rank = 0, size = 1;
-  MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
-  MPI_Comm_size(PETSC_COMM_WORLD, &size);
   int mine[2] = {ierr ? 1 : 0, (rank == 0 && ierr) ? 1 : 0}, all[2] = {mine[0], mine[1]};
   if (size > 1) {
     MPI_Request req;

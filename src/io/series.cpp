@@ -118,6 +118,16 @@ std::string check_output_path(const std::string &path)
   return "";
 }
 
+PetscErrorCode BcastString(MPI_Comm comm, std::string *s)
+{
+  PetscFunctionBeginUser;
+  int n = (int)s->size();
+  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
+  s->resize((size_t)n);
+  if (n > 0) PetscCallMPI(MPI_Bcast(&(*s)[0], n, MPI_CHAR, 0, comm));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode CheckOutputPaths(const std::vector<std::pair<std::string, std::string>> &paths, MPI_Comm comm)
 {
   PetscMPIInt rank;
@@ -133,10 +143,7 @@ PetscErrorCode CheckOutputPaths(const std::vector<std::pair<std::string, std::st
         break;
       }
     }
-  int n = (int)msg.size();
-  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
-  msg.resize((size_t)n);
-  if (n > 0) PetscCallMPI(MPI_Bcast(&msg[0], n, MPI_CHAR, 0, comm));
+  PetscCall(BcastString(comm, &msg));
   PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_OPEN, "cannot write output: %s", msg.c_str());
   PetscFunctionReturn(0);
 }
@@ -422,10 +429,7 @@ PetscErrorCode JsonWriter::write(const std::string &path, MPI_Comm comm, int ind
     if (text.empty() || text.back() != '\n') text += '\n';
     msg = write_text_file(path, text);
   }
-  int n = (int)msg.size();
-  PetscCallMPI(MPI_Bcast(&n, 1, MPI_INT, 0, comm));
-  msg.resize((size_t)n);
-  if (n > 0) PetscCallMPI(MPI_Bcast(&msg[0], n, MPI_CHAR, 0, comm));
+  PetscCall(BcastString(comm, &msg));
   PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_WRITE, "%s", msg.c_str());
   PetscFunctionReturn(0);
 }

@@ -1126,10 +1126,7 @@ PetscErrorCode read_snapshot(const std::string &path, PetscInt index, Scene &sce
   PetscCall(bcast_error(err, comm, rank, PETSC_ERR_FILE_READ));
   PetscCallMPI(MPI_Bcast(hdr, 16, MPI_DOUBLE, 0, comm));
   if (rs) {
-    int len = (int)why_not.size();
-    PetscCallMPI(MPI_Bcast(&len, 1, MPI_INT, 0, comm));
-    why_not.resize((size_t)len);
-    if (len > 0) PetscCallMPI(MPI_Bcast(&why_not[0], len, MPI_CHAR, 0, comm));
+    PetscCall(BcastString(comm, &why_not));
     rs->exact = hdr[15] != 0;
     rs->why_not = rs->exact ? std::string() : why_not;
     rs->memory_in = ImpulseMemory();

@@ -169,6 +169,8 @@ std::string write_text_file(const std::string &path, const std::string &text);
 // "" when a file can be written at path (its folder exists and is writable, and path is
 // not a directory or an unwritable file), else the reason.
 std::string check_output_path(const std::string &path);
+// Collective: rank 0's *s on every rank.
+PetscErrorCode BcastString(MPI_Comm comm, std::string *s);
 // Collective: checks the given (option, path) pairs on rank 0 (empty paths are skipped)
 // and fails on every rank together with one message naming the first bad one.
 PetscErrorCode CheckOutputPaths(const std::vector<std::pair<std::string, std::string>> &paths, MPI_Comm comm);
