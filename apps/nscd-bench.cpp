@@ -70,6 +70,11 @@ static PetscErrorCode Run()
   PetscCall(DecomposeOptionsFromCommandLine(&dopt));
   SolverOptions so;
   PetscCall(SolverOptionsFromCommandLine(&so));
+  {
+    PetscBool help = PETSC_FALSE;
+    PetscCall(PetscOptionsHasHelp(nullptr, &help));
+    if (help) PetscFunctionReturn(0);  // -help lists the options and runs nothing
+  }
 
   PetscCall(PetscPrintf(PETSC_COMM_WORLD, "# nscd-bench git %s: base packing of %" PetscInt_FMT " disks (mu %g), %" PetscInt_FMT " sweeps per size\n", git_revision(), sp.n, sp.mu, sweeps));
   double tb = MPI_Wtime();

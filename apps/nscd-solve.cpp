@@ -3,9 +3,13 @@ static const char help[] =
   "and prints one JSON object (file, contacts, dim, solver, ranks, sweeps, status, error,\n"
   "error_siconos, time).\n"
   "\n"
-  "  nscd-solve FILE.hdf5 [-cd_solver_type nlgs|jacobi|apgd|vi] [-cd_tol 1e-8]\n"
+  "  nscd-solve FILE.hdf5 [-cd_solver_type anderson|nlgs|jacobi|apgd|vi] [-cd_tol 1e-8]\n"
   "             [-cd_max_sweeps 10000] [-cd_omega W] [-cd_save OUT.hdf5] [-cd_json OUT.json]\n"
-  "             [-cd_guess] [-cd_metis 0] [-cd_monitor]\n"
+  "             [-cd_guess] [-cd_metis 0] [-cd_monitor] [-cd_solver_view]\n"
+  "\n"
+  "  Defaults of this app: -cd_solver_type anderson -cd_npc_solver_type nlgs (Anderson\n"
+  "  mixing over plain nlgs sweeps; -cd_solver_type nlgs: the plain sweeps), -cd_tol 1e-8,\n"
+  "  -cd_max_sweeps 10000, -cd_omega 0 and -cd_boundary_omega 0 (automatic relaxation).\n"
   "\n"
   "  error = ||F|| / ||q||, error_siconos = ||F|| / max(||q||, ||r||, ||u||), with the natural\n"
   "  map F = r - P_K(r - (u + mu ||u_T|| e_N)); vi solves the frictionless LCP only.\n"
@@ -26,7 +30,7 @@ static const char help[] =
 
 #include "nscd/base/options.hpp"
 #include "nscd/app/app.hpp"
-#include "nscd/ncp/assembled.hpp"
+#include "nscd/ncp/solver.hpp"
 #include "nscd/io/fclib.hpp"
 #include "nscd/io/io.hpp"
 
@@ -48,7 +52,7 @@ PetscErrorCode run()
   PetscCallMPI(MPI_Comm_size(comm, &size));
   char file[PETSC_MAX_PATH_LEN] = "", save[PETSC_MAX_PATH_LEN] = "", json[PETSC_MAX_PATH_LEN] = "";
   if (argc > 1 && argv[1][0] != '-') PetscCall(PetscStrncpy(file, argv[1], sizeof file));
-  PetscBool metis = PETSC_TRUE, help_given = PETSC_FALSE, guess = PETSC_FALSE;
+  PetscBool metis = PETSC_TRUE, help_given = PETSC_FALSE, guess = PETSC_FALSE, view = PETSC_FALSE;
   PetscCall(PetscOptionsHasHelp(nullptr, &help_given));
   PetscOptionsBegin(comm, "cd_", "nscd-solve: FCLIB problem solver", "nscd");
   PetscCall(PetscOptionsString("-file", "FCLIB HDF5 file (or the first argument)", "", file, file, sizeof file, nullptr));
@@ -61,13 +65,22 @@ PetscErrorCode run()
   PetscCall(PetscOptionsBool("-guess", "Start from the file's /solution/r (else r = 0)", "", guess, &guess, nullptr));
   PetscBool strict = PETSC_FALSE;
   PetscCall(PetscOptionsBool("-options_strict", "Unused -cd_ options are an error (default: a warning each)", "", strict, &strict, nullptr));
+  PetscCall(PetscOptionsBool("-solver_view", "Print the solver's settings before the solve", "NcpSolverView", view, &view, nullptr));
   PetscOptionsEnd();
-  nscd::AssembledSolveSettings s;
-  PetscCall(nscd::assembled_settings_from_options(comm, &s));
+  // This app's defaults, then the command line (-cd_solver_type, -cd_tol, ...).
+  const nscd::SolverOptions defaults = nscd::SolverOptionsAssembledDefaults();
+  nscd::NcpSolver solver;
+  PetscCall(nscd::NcpSolverCreate(comm, &solver));
+  PetscCall(nscd::NcpSolverSetOptions(solver, defaults));
+  PetscCall(nscd::NcpSolverSetFromOptions(solver));
+  const nscd::SolverOptions *so;
+  PetscCall(nscd::NcpSolverGetOptions(solver, &so));
   PetscCall(nscd::OptionsReportUnused(comm, "nscd-solve", nullptr));
   // Output paths are checked before the problem is read and solved.
   PetscCall(nscd::CheckOutputPaths({{"-cd_json", json}, {"-cd_save", save}}, comm));
+  if (view) PetscCall(nscd::NcpSolverView(solver, PETSC_VIEWER_STDOUT_(comm)));
   if (!file[0]) {
+    PetscCall(nscd::NcpSolverDestroy(&solver));
     if (help_given) PetscFunctionReturn(0);
     SETERRQ(comm, PETSC_ERR_USER_INPUT, "no input file (nscd-solve FILE.hdf5 [options]; -help lists the options)");
   }
@@ -83,24 +96,26 @@ PetscErrorCode run()
   PetscCall(nscd::BcastString(comm, &msg));
   PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_READ, "%s", msg.c_str());
   nscd::AssembledProblem P;
-  PetscCall(nscd::assembled_from_fclib(comm, rank == 0 ? &prob : nullptr, metis, &P));
+  PetscCall(nscd::AssembledFromFclib(comm, rank == 0 ? &prob : nullptr, metis, &P));
   Vec r, u;
-  PetscCall(nscd::assembled_create_vecs(P, &r, &u));
-  if (guess) PetscCall(nscd::assembled_scatter_original(P, given.r, r));
+  PetscCall(nscd::AssembledCreateVecs(P, &r, &u));
+  if (guess) PetscCall(nscd::AssembledScatterOriginal(P, given.r, r));
   nscd::AssembledSolveResult res;
-  PetscCall(nscd::assembled_solve(P, s, r, u, &res));
+  PetscCall(nscd::NcpSolverSolveAssembled(solver, P, r, u, &res));
+  std::vector<nscd::NcpReportField> fields;
+  PetscCall(nscd::NcpSolverGetReport(solver, &fields));
 
   nscd::JsonWriter js;
   js.add("file", std::string(file)).add("contacts", (long long)P.n_contacts).add("dim", (long long)P.dim)
     .add("solver", res.solver).add("ranks", (long long)size).add("sweeps", (long long)res.sweeps).add("status", res.status)
-    .add("error", res.err.error).add("error_siconos", res.err.error_siconos).add("error_signorini", res.err.signorini).add("time", res.time).add("tol", s.tol)
+    .add("reason", std::string(nscd::NcpReasonName(res.reason)))
+    .add("error", res.err.error).add("error_siconos", res.err.error_siconos).add("error_signorini", res.err.signorini).add("time", res.time).add("tol", so->tol)
     .add("edge_cut", (long long)P.edge_cut);
-  if (res.solver == "nlgs" || res.solver == "jacobi")
-    js.add("omega", res.omega).add("anderson", (long long)res.anderson).add("anderson_restarts", (long long)res.anderson_restarts)
-      .add("anderson_races", (long long)res.anderson_races).add("anderson_off_sweep", (long long)res.anderson_off_sweep);
-  if (res.solver == "apgd") js.add("apgd_s_every", (long long)s.s_every);
-  if (res.solver == "nlgs" && size > 1)
-    js.add("boundary_contacts", (long long)res.boundary_contacts).add("boundary_omega", res.boundary_omega);
+  if (res.solver == "anderson") js.add("npc_solver", so->npc_type);
+  for (const auto &f : fields) {  // the type's own figures (NcpSolverGetReport)
+    if (f.integer) js.add(f.name.c_str(), (long long)f.value);
+    else js.add(f.name.c_str(), f.value);
+  }
   if (res.frictionless)
     js.add("frictionless", true).add("error_lcp", res.error_lcp)
       .add("note", "vi solves the frictionless LCP (r_T = 0); error is the frictional natural map");
@@ -108,8 +123,8 @@ PetscErrorCode run()
   if (json[0]) PetscCall(js.write(json, comm, -1));
   if (save[0]) {
     nscd::FclibSolution sol;
-    PetscCall(nscd::assembled_gather_original(P, r, &sol.r));
-    PetscCall(nscd::assembled_gather_original(P, u, &sol.u));
+    PetscCall(nscd::AssembledGatherOriginal(P, r, &sol.r));
+    PetscCall(nscd::AssembledGatherOriginal(P, u, &sol.u));
     std::string err;
     if (rank == 0) err = nscd::fclib_write_local(save, prob, &sol);
     PetscCall(nscd::BcastString(comm, &err));
@@ -117,7 +132,8 @@ PetscErrorCode run()
   }
   PetscCall(VecDestroy(&r));
   PetscCall(VecDestroy(&u));
-  PetscCall(nscd::assembled_destroy(&P));
+  PetscCall(nscd::AssembledDestroy(&P));
+  PetscCall(nscd::NcpSolverDestroy(&solver));
   PetscFunctionReturn(0);
 }
 

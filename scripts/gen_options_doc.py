@@ -11,21 +11,27 @@ out = ["# Options", "",
        "All options are PETSc options: give them on the command line, in `-options_file FILE`,",
        "or in the `PETSC_OPTIONS` environment variable. PETSc's own options (`-log_view`,",
        "`-help`, `-options_left`, ...) work as usual.", ""]
-for app, args in (("nscd-sim", []), ("nscd-solve", []), ("nscd-bench", [])):
+# A solver type's own options appear in -help only when it is the chosen type (as in
+# PETSc): each app's -help is read once with its defaults and once per solver type.
+TYPES = ["nlgs", "jacobi", "mixed", "colored", "apgd", "vi", "anderson"]
+for app in ("nscd-sim", "nscd-solve", "nscd-bench"):
     exe = os.path.join(build, app)
     if not os.path.exists(exe):
         continue
-    text = subprocess.run([exe, "-help"] + args, capture_output=True, text=True, env=env).stdout
-    rows, section = [], None
-    for ln in text.splitlines():
-        if ln.strip().endswith("options:") and not ln.startswith(" "):
-            section = ln.strip()[:-1]
-            continue
-        m = line_re.match(ln)
-        if m and section is not None:
-            name, default, desc = m.groups()
-            desc = re.sub(r"\s*\([A-Za-z]*\)\s*$", "", desc).replace("|", "/")
-            rows.append((section, name, default.strip() or "(empty)", desc.strip()))
+    rows = []
+    for tag, args in [("", [])] + [(t, ["-cd_solver_type", t]) for t in TYPES]:
+        text = subprocess.run([exe, "-help"] + args, capture_output=True, text=True, env=env).stdout
+        section = None
+        for ln in text.splitlines():
+            if ln.strip().endswith("options:") and not ln.startswith(" "):
+                section = ln.strip()[:-1]
+                continue
+            m = line_re.match(ln)
+            if m and section is not None:
+                name, default, desc = m.groups()
+                desc = re.sub(r"\s*\([A-Za-z]*\)\s*$", "", desc).replace("|", "/")
+                group = section + (" (shown with -cd_solver_type %s)" % tag if tag else "")
+                rows.append((group, name, default.strip() or "(empty)", desc.strip()))
     if not rows:
         continue
     out += ["## %s" % app, "", "| option | default | meaning | group |", "| --- | --- | --- | --- |"]

@@ -5,7 +5,7 @@
 //  * a small frictional packing (n = 100), forces from scratch and the next step
 //    warm-started: natural-map error <= 1e-6 with status converged; the reported error is
 //    the NcpProblem::residual measure that nlgs reports (recomputed for both solvers'
-//    solutions), and, through the export (export.hpp), equals assembled_error of the same
+//    solutions), and, through the export (export.hpp), equals AssembledError of the same
 //    impulses; the exported W R + q reproduces the particle path's contact velocities;
 //    distributed (same scene and warm start) apgd, a Jacobi-type method, takes the
 //    one-rank iteration count;
@@ -65,11 +65,11 @@ PetscErrorCode export_deviation(const NcpProblem &P, double *dev, double *scale,
   *dev = g[0];
   *scale = g[1];
   NcpError e;
-  PetscCall(assembled_error(A, R, &e));
+  PetscCall(AssembledError(A, R, &e));
   *err_asm = e.error;
   PetscCall(VecDestroy(&R));
   PetscCall(VecDestroy(&u));
-  PetscCall(assembled_destroy(&A));
+  PetscCall(AssembledDestroy(&A));
   PetscFunctionReturn(0);
 }
 

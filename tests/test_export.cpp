@@ -3,7 +3,7 @@
 //  * u = W R + q of the exported problem reproduces the particle path's contact velocities
 //    (pp_velocity / pw_velocity) for the solved R to 1e-12, ||q||^2 equals the assembly's
 //    q_norm2, W is symmetric with the particle path's Delassus diagonal;
-//  * the natural-map error of R measured by assembled_error equals NcpProblem::residual's;
+//  * the natural-map error of R measured by AssembledError equals NcpProblem::residual's;
 //  * the exported problem, in memory and read back from the FCLIB file (with /solution/r =
 //    the impulses), is solved by the assembled nlgs to 1e-8 as nscd-solve does.
 #include "nscd/io/export.hpp"
@@ -138,7 +138,7 @@ TEST(Export, PackingStepReproducesParticlePath)
   const double e_pp = std::sqrt(F2 / P.q_norm2);
   const double e_pp_sic = std::sqrt(F2) / std::max({std::sqrt(P.q_norm2), std::sqrt(R2), std::sqrt(u2)});
   NcpError e;
-  ASSERT_EQ(assembled_error(A, R, &e), 0);
+  ASSERT_EQ(AssembledError(A, R, &e), 0);
   PetscPrintf(PETSC_COMM_WORLD, "export: error particle path %.10e, assembled %.10e (siconos %.6e / %.6e)\n", e_pp,
               e.error, e_pp_sic, e.error_siconos);
   EXPECT_NEAR(e.error, e_pp, 1e-10);
@@ -148,15 +148,12 @@ TEST(Export, PackingStepReproducesParticlePath)
   // nscd-solve style: the assembled nlgs from zero to 1e-8 (a static frictional packing:
   // ~1e5 sweeps).
   {
-    AssembledSolveSettings s;
-    s.type = "nlgs";
-    s.tol = 1e-8;
-    s.max_sweeps = 400000;
+    const SolverOptions s = nscd_test::nscd_solve_settings(1e-8, 400000);
     Vec r0, u0;
-    ASSERT_EQ(assembled_create_vecs(A, &r0, &u0), 0);
+    ASSERT_EQ(AssembledCreateVecs(A, &r0, &u0), 0);
     AssembledSolveResult res;
-    ASSERT_EQ(assembled_solve(A, s, r0, u0, &res), 0);
-    PetscPrintf(PETSC_COMM_WORLD, "export: assembled nlgs %s in %d sweeps, error %.3e\n", res.status.c_str(),
+    ASSERT_EQ(NcpSolveAssembled(A, s, r0, u0, &res), 0);
+    PetscPrintf(PETSC_COMM_WORLD, "export: assembled anderson(nlgs) %s in %d sweeps, error %.3e\n", res.status.c_str(),
                 (int)res.sweeps, res.err.error);
     EXPECT_EQ(res.status, "converged");
     EXPECT_LE(res.err.error, 1e-8);
@@ -186,31 +183,28 @@ TEST(Export, PackingStepReproducesParticlePath)
   EXPECT_EQ(rdev, 0.0);
   EXPECT_LE(udev, 1e-12 * std::max(1.0, scale));
   AssembledProblem B;
-  ASSERT_EQ(assembled_from_fclib(PETSC_COMM_WORLD, &f, PETSC_FALSE, &B), 0);
+  ASSERT_EQ(AssembledFromFclib(PETSC_COMM_WORLD, &f, PETSC_FALSE, &B), 0);
   {
     Vec rb, ub;
-    ASSERT_EQ(assembled_create_vecs(B, &rb, &ub), 0);
-    ASSERT_EQ(assembled_scatter_original(B, sol.r, rb), 0);
+    ASSERT_EQ(AssembledCreateVecs(B, &rb, &ub), 0);
+    ASSERT_EQ(AssembledScatterOriginal(B, sol.r, rb), 0);
     NcpError eb;
-    ASSERT_EQ(assembled_error(B, rb, &eb), 0);
+    ASSERT_EQ(AssembledError(B, rb, &eb), 0);
     EXPECT_NEAR(eb.error, e_pp, 1e-10);
-    AssembledSolveSettings s;
-    s.type = "nlgs";
-    s.tol = 1e-8;
-    s.max_sweeps = 400000;
+    const SolverOptions s = nscd_test::nscd_solve_settings(1e-8, 400000);
     AssembledSolveResult res;
-    ASSERT_EQ(assembled_solve(B, s, rb, ub, &res), 0);
-    PetscPrintf(PETSC_COMM_WORLD, "export: FCLIB file, assembled nlgs %s in %d sweeps, error %.3e\n", res.status.c_str(),
+    ASSERT_EQ(NcpSolveAssembled(B, s, rb, ub, &res), 0);
+    PetscPrintf(PETSC_COMM_WORLD, "export: FCLIB file, assembled anderson(nlgs) %s in %d sweeps, error %.3e\n", res.status.c_str(),
                 (int)res.sweeps, res.err.error);
     EXPECT_EQ(res.status, "converged");
     EXPECT_LE(res.err.error, 1e-8);
     VecDestroy(&rb);
     VecDestroy(&ub);
   }
-  ASSERT_EQ(assembled_destroy(&B), 0);
+  ASSERT_EQ(AssembledDestroy(&B), 0);
   VecDestroy(&R);
   VecDestroy(&u);
-  ASSERT_EQ(assembled_destroy(&A), 0);
+  ASSERT_EQ(AssembledDestroy(&A), 0);
 }
 
 TEST(Export, BadPathIsAnError)

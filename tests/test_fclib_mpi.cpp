@@ -267,7 +267,7 @@ void load(const std::string &name, Loaded *L, bool frictionless = false)
 {
   ASSERT_EQ(nscd::fclib_read_local(path_of(name), L->p), "");
   if (frictionless) std::fill(L->p.mu.begin(), L->p.mu.end(), 0.0);
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_from_fclib(PETSC_COMM_WORLD, &L->p, PETSC_TRUE, &L->P));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledFromFclib(PETSC_COMM_WORLD, &L->p, PETSC_TRUE, &L->P));
 }
 
 TEST(Assembled, PartitionIsAPermutation)
@@ -285,8 +285,8 @@ TEST(Assembled, PartitionIsAPermutation)
     EXPECT_EQ(gtotal, P.n_contacts);
     // q and mu gathered back in the original order are the file's
     std::vector<double> q, mu;
-    PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_gather_original(P, P.q, &q));
-    PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_gather_original(P, P.mu, &mu));
+    PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledGatherOriginal(P, P.q, &q));
+    PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledGatherOriginal(P, P.mu, &mu));
     bool ok = true;
     if (rank_of() == 0) ok = q == L.p.q && mu == L.p.mu;
     EXPECT_TRUE(nscd_test::all_ranks(ok)) << f;
@@ -294,7 +294,7 @@ TEST(Assembled, PartitionIsAPermutation)
     {
       Vec x;
       PetscCallAbort(PETSC_COMM_WORLD, VecDuplicate(P.q, &x));
-      PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_scatter_original(P, L.p.q, x));
+      PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledScatterOriginal(P, L.p.q, x));
       PetscBool eq;
       PetscCallAbort(PETSC_COMM_WORLD, VecEqual(x, P.q, &eq));
       EXPECT_TRUE(eq) << f;
@@ -337,7 +337,7 @@ TEST(Assembled, PartitionIsAPermutation)
       std::fprintf(stderr, "rank %d %s: W entries differ by %g, %d entries lost\n", rank_of(), f, maxdiff, lost);
     EXPECT_TRUE(nscd_test::all_ranks(maxdiff == 0 && lost == 0)) << f;
     EXPECT_TRUE(nscd_test::all_ranks(bs == P.dim)) << "block size " << bs;
-    PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_destroy(&P));
+    PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledDestroy(&P));
   }
 }
 
@@ -379,18 +379,19 @@ void run_case(const Case &c, bool frictionless)
 {
   Loaded L;
   load(c.file, &L, frictionless);
-  nscd::AssembledSolveSettings s;
-  s.type = c.solver;
-  s.tol = c.tol;
-  if (c.anderson >= 0) s.anderson = c.anderson;
-  s.max_sweeps = c.max_sweeps;
+  // nscd-solve's settings: nlgs and jacobi accelerated unless anderson == 0
+  nscd::SolverOptions s = nscd_test::nscd_solve_settings(c.tol, c.max_sweeps);
+  const bool sweep = std::string(c.solver) == "nlgs" || std::string(c.solver) == "jacobi";
+  s.type = sweep && c.anderson != 0 ? "anderson" : c.solver;
+  s.npc_type = c.solver;
+  if (c.anderson > 0) s.anderson_m = c.anderson;
   Vec r, u;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_create_vecs(L.P, &r, &u));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledCreateVecs(L.P, &r, &u));
   nscd::AssembledSolveResult res;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_solve(L.P, s, r, u, &res));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::NcpSolveAssembled(L.P, s, r, u, &res));
   std::vector<double> rg, ug;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_gather_original(L.P, r, &rg));
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_gather_original(L.P, u, &ug));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledGatherOriginal(L.P, r, &rg));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledGatherOriginal(L.P, u, &ug));
   double indep = 0, udiff = 0, perturbed = 0;
   if (rank_of() == 0) {
     indep = independent_error(L.p, rg, frictionless);
@@ -420,7 +421,7 @@ void run_case(const Case &c, bool frictionless)
                                                "  [%d ranks] %-26s %-6s%s anderson %2d (races %d) sweeps %6d status %-10s "
                                                "error %.3e (independent %.3e) time %.3fs\n",
                                                size, c.file, c.solver, frictionless ? " mu=0" : "",
-                                               (int)res.anderson, (int)res.anderson_races, (int)res.sweeps,
+                                               s.type == "anderson" ? (int)s.anderson_m : 0, -1, (int)res.sweeps,
                                                res.status.c_str(), res.err.error, indep, res.time));
   // the library's error agrees with the independent one
   EXPECT_NEAR(res.err.error, indep, 1e-9 + 1e-6 * indep) << c.file << " " << c.solver;
@@ -438,7 +439,7 @@ void run_case(const Case &c, bool frictionless)
   }
   PetscCallAbort(PETSC_COMM_WORLD, VecDestroy(&r));
   PetscCallAbort(PETSC_COMM_WORLD, VecDestroy(&u));
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_destroy(&L.P));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledDestroy(&L.P));
 }
 
 void PrintTo(const Case &c, std::ostream *os)
@@ -476,31 +477,31 @@ TEST(SolverStatus, DivergenceAndMaxSweepsAreReported)
   Loaded L;
   load("fc2d-siconos-problem00071", &L);
   Vec r, u;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_create_vecs(L.P, &r, &u));
-  nscd::AssembledSolveSettings s;
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledCreateVecs(L.P, &r, &u));
+  nscd::SolverOptions s = nscd_test::nscd_solve_settings(1e-8, 5000);
   nscd::AssembledSolveResult res;
-  s.type = "jacobi";
-  s.omega = 1.9;  // over-relaxed plain Jacobi on a coupled problem blows up
-  s.anderson = 0; // (Anderson mixing, like GMRES, would still converge)
-  s.max_sweeps = 5000;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_solve(L.P, s, r, u, &res));
+  s.type = "jacobi";  // plain (Anderson mixing, like GMRES, would still converge)
+  s.omega = 1.9;      // over-relaxed plain Jacobi on a coupled problem blows up
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::NcpSolveAssembled(L.P, s, r, u, &res));
   EXPECT_EQ(res.status, "diverged");
+  EXPECT_TRUE(res.reason == nscd::NcpReason::DivergedGrowth || res.reason == nscd::NcpReason::DivergedNanOrInf) << nscd::NcpReasonName(res.reason);
   PetscCallAbort(PETSC_COMM_WORLD, VecSet(r, 0));
-  s.type = "nlgs";
-  s.omega = -1;
-  s.anderson = 20;
-  s.max_sweeps = 3;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_solve(L.P, s, r, u, &res));
+  s = nscd_test::nscd_solve_settings(1e-8, 3);
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::NcpSolveAssembled(L.P, s, r, u, &res));
   EXPECT_EQ(res.status, "max_sweeps");
+  EXPECT_TRUE(res.reason == nscd::NcpReason::DivergedMaxSweeps);
   EXPECT_EQ(res.sweeps, 3);
-  PetscBool found;
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_solver_exists("nosuch", &found));
-  EXPECT_FALSE(found);
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_solver_exists("apgd", &found));
-  EXPECT_TRUE(found);
+  std::vector<std::string> names;
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::NcpSolverTypeNames(&names));
+  EXPECT_TRUE(std::find(names.begin(), names.end(), "nosuch") == names.end());
+  PetscBool particle, assembled;
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::NcpSolverTypeSupports("apgd", &particle, &assembled));
+  EXPECT_TRUE(particle && assembled);
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::NcpSolverTypeSupports("mixed", &particle, &assembled));
+  EXPECT_TRUE(particle && !assembled);
   PetscCallAbort(PETSC_COMM_WORLD, VecDestroy(&r));
   PetscCallAbort(PETSC_COMM_WORLD, VecDestroy(&u));
-  PetscCallAbort(PETSC_COMM_WORLD, nscd::assembled_destroy(&L.P));
+  PetscCallAbort(PETSC_COMM_WORLD, nscd::AssembledDestroy(&L.P));
 }
 
 } // namespace

@@ -1,4 +1,4 @@
-// Every registered particle-path solver variant (NcpRegisterAll, src/ncp/solve.cpp) on
+// Every registered solver type with a particle solve (the registry, NcpSolverTypeNames) on
 // 1-4 ranks (on > 1 rank through the distributed driver, partitioner orb):
 //  * a vertical chain of n disks between a fixed bottom wall and a free top plate pushed
 //    down by F, under gravity g: every contact (owned and foreign rows, all ranks) carries
@@ -31,22 +31,29 @@ using nscd_test::world_size;
 
 namespace {
 
+// The registered types that solve particle problems (anderson: around nlgs).
 std::vector<std::string> registered_variants()
 {
-  NcpRegisterAll();
-  return {"nlgs", "jacobi", "mixed", "colored", "apgd", "vi"};
+  std::vector<std::string> all, out;
+  NcpSolverTypeNames(&all);
+  for (const std::string &t : all) {
+    PetscBool particle = PETSC_FALSE, assembled = PETSC_FALSE;
+    NcpSolverTypeSupports(t.c_str(), &particle, &assembled);
+    if (particle) out.push_back(t);
+  }
+  return out;
 }
 
 } // namespace
 
-TEST(Variants, RegistryHasVi)
+TEST(Variants, RegistryHasEveryType)
 {
-  ASSERT_EQ(NcpRegisterAll(), 0);
-  for (const std::string &t : registered_variants()) {
-    NcpSolveFn fn = nullptr;
-    ASSERT_EQ(PetscFunctionListFind(NcpList, t.c_str(), &fn), 0);
-    NSCD_EXPECT_ALL(fn != nullptr);
-  }
+  const std::vector<std::string> v = registered_variants();
+  for (const char *t : {"nlgs", "jacobi", "mixed", "colored", "apgd", "vi", "anderson"})
+    NSCD_EXPECT_ALL(std::find(v.begin(), v.end(), t) != v.end());
+  PetscBool particle = PETSC_FALSE, assembled = PETSC_FALSE;
+  ASSERT_EQ(NcpSolverTypeSupports("anderson", &particle, &assembled), 0);
+  NSCD_EXPECT_ALL(particle && assembled);
 }
 
 TEST(Variants, ChainCarriesTheLoadExactly)

@@ -206,10 +206,10 @@ PART_VARIANTS = [  # name, options, ranks
 ]
 FRICTIONLESS_VARIANTS = [("nlgs blocked", NLGS + ["-cd_nlgs_order", "blocked"]), ("apgd", ["-cd_solver_type", "apgd"]),
                          ("vi", ["-cd_solver_type", "vi"])]
-# FCLIB (nscd-solve): nlgs and jacobi with their default Anderson acceleration (since df41338),
-# and their plain sweeps for reference.
-FCLIB_VARIANTS = [("nlgs", "nlgs", []), ("jacobi", "jacobi", []), ("apgd", "apgd", []),
-                  ("nlgs plain", "nlgs", ["-cd_anderson", "0"]), ("jacobi plain", "jacobi", ["-cd_anderson", "0"])]
+# FCLIB (nscd-solve): nlgs and jacobi accelerated by the wrapping type anderson (nscd-solve's
+# default), and their plain sweeps for reference.
+FCLIB_VARIANTS = [("nlgs", "anderson", []), ("jacobi", "anderson", ["-cd_npc_solver_type", "jacobi"]), ("apgd", "apgd", []),
+                  ("nlgs plain", "nlgs", []), ("jacobi plain", "jacobi", [])]
 q = 5 if args.quick else 1
 CAPS = {1000: 50000 // q, 10000: 10000 // q, 100000: 1000}  # sweep caps
 only = set(filter(None, args.only.split(",")))

@@ -27,10 +27,10 @@ PetscErrorCode NcpExportFclib(const NcpProblem &P, const char *path, const char 
   PetscCall(MatMultAdd(A.W, R, A.q, u));
   FclibLocal f;
   FclibSolution sol;
-  PetscCall(assembled_gather_original(A, A.q, &f.q));
-  PetscCall(assembled_gather_original(A, A.mu, &f.mu));
-  PetscCall(assembled_gather_original(A, R, &sol.r));
-  PetscCall(assembled_gather_original(A, u, &sol.u));
+  PetscCall(AssembledGatherOriginal(A, A.q, &f.q));
+  PetscCall(AssembledGatherOriginal(A, A.mu, &f.mu));
+  PetscCall(AssembledGatherOriginal(A, R, &sol.r));
+  PetscCall(AssembledGatherOriginal(A, u, &sol.u));
   PetscCall(VecDestroy(&R));
   PetscCall(VecDestroy(&u));
   // W's rows (layout order = original order) to rank 0.
@@ -89,7 +89,7 @@ PetscErrorCode NcpExportFclib(const NcpProblem &P, const char *path, const char 
   PetscCallMPI(MPI_Bcast(&n_msg, 1, MPI_INT, 0, comm));
   msg.resize(n_msg);
   if (n_msg > 0) PetscCallMPI(MPI_Bcast(&msg[0], n_msg, MPI_CHAR, 0, comm));
-  PetscCall(assembled_destroy(&A));
+  PetscCall(AssembledDestroy(&A));
   PetscCheck(msg.empty(), comm, PETSC_ERR_FILE_WRITE, "NcpExportFclib: %s", msg.c_str());
   PetscFunctionReturn(0);
 }

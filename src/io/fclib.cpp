@@ -371,7 +371,7 @@ std::string fclib_write_local(const std::string &path, const FclibLocal &p, cons
   return "";
 }
 
-PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition, AssembledProblem *P)
+PetscErrorCode AssembledFromFclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition, AssembledProblem *P)
 {
   PetscMPIInt rank;
   PetscFunctionBeginUser;
@@ -379,7 +379,7 @@ PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBoo
   CsrMatrix A;
   const bool ok = rank == 0 && p && fclib_check(*p).empty();
   if (ok) A = fclib_to_csr(p->W);
-  PetscCall(assembled_from_csr(comm, ok ? p->spacedim : 0, ok ? &A : nullptr, ok ? p->q.data() : nullptr, ok ? p->mu.data() : nullptr,
+  PetscCall(AssembledFromCsr(comm, ok ? p->spacedim : 0, ok ? &A : nullptr, ok ? p->q.data() : nullptr, ok ? p->mu.data() : nullptr,
                                partition, P));
   PetscFunctionReturn(0);
 }

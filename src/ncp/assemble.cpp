@@ -117,10 +117,7 @@ PetscErrorCode NcpProblem::assemble(const Scene &s, Contacts &cs, MPI_Comm cm)
   for (PetscInt k = 0; k < pp.size(); ++k) {
     const ContactRow &row = pp.row[k];
     if (row.rn != 0 || row.rt != 0) pp_apply(row, body[row.i], body[row.j], row.rn, row.rt);
-    if (rolling && pp.tr[k] != 0) {
-      body[row.j].w += body[row.j].inv_I * pp.tr[k];
-      body[row.i].w -= body[row.i].inv_I * pp.tr[k];
-    }
+    if (rolling && pp.tr[k] != 0) roll_apply(body[row.i], body[row.j], pp.tr[k]);
   }
   std::vector<double> wdv(wall.size(), 0.0);
   for (PetscInt k = 0; k < pw.size(); ++k) {

@@ -2,6 +2,7 @@
 #include "nscd/ncp/from_particles.hpp"
 
 #include "nscd/ncp/kernels.hpp"
+#include "solver_impl.hpp"
 
 #include <petscmat.h>
 
@@ -34,11 +35,7 @@ PetscErrorCode free_velocity(const NcpProblem &P, PetscMPIInt size, std::vector<
   }
   for (PetscInt k = 0; k < C.pw.n_owned; ++k) {
     ContactRow &r = C.pw.row[k];
-    if (r.rn != 0 || r.rt != 0) {
-      const double dv = pw_apply(r, Z.body[r.i], Z.wall[r.j], -r.rn, -r.rt);
-      Z.wall[r.j].vn += dv;
-      Z.wall_dv[r.j] += dv;
-    }
+    if (r.rn != 0 || r.rt != 0) pw_apply_acc(Z, r, Z.body[r.i], -r.rn, -r.rt);
     r.rn = r.rt = 0;
   }
   if (size > 1) {

@@ -34,7 +34,7 @@ PetscErrorCode Simulation::setup()
 {
   PetscFunctionBeginUser;
   PetscCall(RegisterEvents(&ev_));
-  PetscCall(NcpRegisterAll());
+  PetscCall(NcpInitializePackage());
   PetscFunctionReturn(0);
 }
 

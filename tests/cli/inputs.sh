@@ -86,7 +86,7 @@ with h5py.File(sys.argv[2], "r+") as f:
     f["fclib_local/vectors/mu"][...] = 1e8
 PY
 for np in 1 2; do
-  for s in nlgs "nlgs -cd_anderson 0" apgd jacobi; do
+  for s in anderson nlgs apgd "anderson -cd_npc_solver_type jacobi"; do
     mpiexec -n $np --oversubscribe "$SOLVE" "$T/mu1e8.hdf5" -cd_solver_type $s -cd_max_sweeps 3000 -cd_save "$T/sol.hdf5" -cd_json "$T/sol.json" > "$T/log" 2>&1
     $PY - "$T/sol.hdf5" "$T/sol.json" "np $np $s" <<'PY' || fail=1
 import h5py, json, sys

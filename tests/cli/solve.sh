@@ -9,37 +9,52 @@ S="$B/nscd-solve"
 D="$(dirname "$0")/../data/fclib"
 T=$(mktemp -d)
 fail=0
-check() {  # check np file solver tol
-  out=$(mpiexec -n "$1" --oversubscribe "$S" "$D/$2" -cd_solver_type "$3" -cd_tol "$4" -cd_max_sweeps 20000 2>&1) || { echo "FAIL: $*: exit $?"; echo "$out" | tail -3; fail=1; return; }
+check() {  # check np file "solver [options]" tol
+  out=$(mpiexec -n "$1" --oversubscribe "$S" "$D/$2" -cd_solver_type $3 -cd_tol "$4" -cd_max_sweeps 20000 -cd_options_strict 2>&1) || { echo "FAIL: $*: exit $?"; echo "$out" | tail -3; fail=1; return; }
   echo "$out" | tail -1 | /usr/bin/python3 -c '
 import json, sys
 d = json.loads(sys.stdin.read())
-need = ["contacts", "dim", "solver", "ranks", "sweeps", "error", "error_siconos", "time", "status"]
+need = ["contacts", "dim", "solver", "ranks", "sweeps", "error", "error_siconos", "time", "status", "reason"]
 miss = [k for k in need if k not in d]
 assert not miss, miss
+if d["solver"] == "anderson":
+    assert all(k in d for k in ("npc_solver", "omega", "anderson", "anderson_restarts", "anderson_races", "anderson_off_sweep")), d
 if d["solver"] in ("nlgs", "jacobi"):
-    assert all(k in d for k in ("omega", "anderson", "anderson_restarts", "anderson_races", "anderson_off_sweep")), d
+    assert "omega" in d and "anderson" not in d, d
+assert d["reason"] == "converged_tol", d["reason"]
 assert d["status"] == "converged" and d["error"] <= float(sys.argv[1]), (d["status"], d["error"])
 assert d["ranks"] == int(sys.argv[2])
 print("ok: %s %s np=%d sweeps=%d error=%.2e" % (sys.argv[3], d["solver"], d["ranks"], d["sweeps"], d["error"]))
 ' "$4" "$1" "$2" || { echo "FAIL: $*"; fail=1; }
 }
 for np in 1 3; do
-  check $np fc2d-siconos-problem00031.hdf5 nlgs 1e-8
+  check $np fc2d-siconos-problem00031.hdf5 anderson 1e-8
   check $np fc2d-siconos-problem00071.hdf5 nlgs 1e-8
   check $np fc2d-siconos-problem00071.hdf5 apgd 1e-8
-  check $np fc3d-lmgc90-periobox-60.hdf5 nlgs 1e-6
+  check $np fc3d-lmgc90-periobox-60.hdf5 anderson 1e-6
   check $np fc3d-fclib-boxes-stack-48.hdf5 apgd 1e-6
-  check $np fc3d-fclib-boxes-stack-48.hdf5 nlgs 1e-6
-  check $np fc3d-fclib-boxes-stack-48.hdf5 jacobi 1e-6
+  check $np fc3d-fclib-boxes-stack-48.hdf5 anderson 1e-6
+  check $np fc3d-fclib-boxes-stack-48.hdf5 "anderson -cd_npc_solver_type jacobi -cd_anderson_m 20" 1e-6
 done
 # Save, then restart from the saved solution: converged at once.
 "$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_tol 1e-10 -cd_save "$T/sol.hdf5" > /dev/null || { echo "FAIL: save"; fail=1; }
 h5dump -d /solution/r "$T/sol.hdf5" > /dev/null || { echo "FAIL: /solution/r missing"; fail=1; }
 out=$("$S" "$T/sol.hdf5" -cd_guess -cd_tol 1e-9 2>&1 | tail -1)
 echo "$out" | grep -q '"sweeps": 0' || { echo "FAIL: restart from the saved solution: $out"; fail=1; }
+# The solver object's options: the common ones always, a type's own only for that type,
+# the inner solver's under -cd_npc_; View prints the inner solver.
+h=$("$S" -help 2>&1)
+echo "$h" | grep -q -- "-cd_tol" && echo "$h" | grep -q -- "-cd_anderson_m" && echo "$h" | grep -q -- "-cd_npc_solver_type" \
+  && ! echo "$h" | grep -q -- "-cd_apgd_power_its" || { echo "FAIL: -help of the default anderson solver"; fail=1; }
+h=$("$S" -help -cd_solver_type apgd 2>&1)
+echo "$h" | grep -q -- "-cd_apgd_power_its" && ! echo "$h" | grep -q -- "-cd_anderson_m" || { echo "FAIL: -help of apgd"; fail=1; }
+v=$("$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_solver_view -cd_npc_solver_type jacobi -cd_npc_omega 0.7 2>&1)
+echo "$v" | grep -q "solver anderson" && echo "$v" | grep -q "solver jacobi" && echo "$v" | grep -q "omega 0.7" \
+  || { echo "FAIL: -cd_solver_view: $v" | head -5; fail=1; }
 # Bad input.
-for args in "/nonexistent.hdf5" "$D/README.md" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type nosuch" "$D/fc2d-siconos-problem00031.hdf5 -cd_tol -1"; do
+for args in "/nonexistent.hdf5" "$D/README.md" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type nosuch" "$D/fc2d-siconos-problem00031.hdf5 -cd_tol -1" \
+    "$D/fc2d-siconos-problem00031.hdf5 -cd_npc_solver_type anderson" "$D/fc2d-siconos-problem00031.hdf5 -cd_npc_solver_type apgd" \
+    "$D/fc2d-siconos-problem00031.hdf5 -cd_anderson_m 0" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type mixed"; do
   out=$($S $args 2>&1); rc=$?
   if [ $rc -eq 0 ] || ! echo "$out" | grep -q "nscd-solve: error:"; then echo "FAIL: nscd-solve $args: rc=$rc $out" | head -3; fail=1; else echo "ok: rejected $args"; fi
 done

@@ -5,7 +5,7 @@
 #pragma once
 #include "nscd/decompose/distribute.hpp"
 #include "nscd/measure/measure.hpp"
-#include "nscd/ncp/ncp.hpp"
+#include "nscd/ncp/solver.hpp"
 #include "nscd/sim/sim.hpp"
 
 #include <gtest/gtest.h>
@@ -26,6 +26,15 @@ inline constexpr bool kSanitize = true;
 inline constexpr bool kSanitize = false;
 #endif
 template <class T> constexpr T sized(T normal, T sanitized) { return kSanitize ? sanitized : normal; }
+
+// nscd-solve's solver settings with another tolerance and sweep cap.
+inline nscd::SolverOptions nscd_solve_settings(double tol, PetscInt max_sweeps)
+{
+  nscd::SolverOptions o = nscd::SolverOptionsAssembledDefaults();
+  o.tol = tol;
+  o.max_sweeps = max_sweeps;
+  return o;
+}
 
 inline int world_size()
 {

@@ -61,9 +61,9 @@ std::string fclib_write_local(const std::string &path, const FclibLocal &p,
                               const FclibSolution *sol = nullptr);
 
 // The assembled problem (assembled.hpp) of an FCLIB problem held on rank 0 (p is ignored on
-// the other ranks; it must pass fclib_check): assembled_from_csr of its W, q and mu.
+// the other ranks; it must pass fclib_check): AssembledFromCsr of its W, q and mu.
 // With partition = PETSC_TRUE (and more than one rank) the contacts are partitioned by
 // METIS; else contiguous blocks of contacts in file order. Collective.
-PetscErrorCode assembled_from_fclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition, AssembledProblem *P);
+PetscErrorCode AssembledFromFclib(MPI_Comm comm, const FclibLocal *p, PetscBool partition, AssembledProblem *P);
 
 } // namespace nscd

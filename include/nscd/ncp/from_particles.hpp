@@ -27,7 +27,7 @@
 namespace nscd {
 
 // Builds W, q, mu (collective on P.comm); A is overwritten (destroy it with
-// assembled_destroy). original = identity (the layout order).
+// AssembledDestroy). original = identity (the layout order).
 PetscErrorCode NcpExportAssembled(const NcpProblem &P, AssembledProblem *A);
 
 } // namespace nscd

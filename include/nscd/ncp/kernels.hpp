@@ -50,4 +50,20 @@ NSCD_HOT_INLINE double pw_apply(const ContactRow &k, BodyRow &a, const WallRow &
   return wl.inv_m * (wl.axis == 1 ? py : px);
 }
 
+// pw_apply for a wall row of P: the body's change, the wall's velocity change along its
+// axis applied and accumulated in P.wall_dv (summed over the ranks after the sweep).
+NSCD_HOT_INLINE void pw_apply_acc(NcpProblem &P, const ContactRow &k, BodyRow &a, double dn, double dt)
+{
+  WallRow &wl = P.wall[k.j];
+  const double dv = pw_apply(k, a, wl, dn, dt);
+  wl.vn += dv;
+  P.wall_dv[k.j] += dv;
+}
+// Rolling friction (4.2.5): a torque impulse change d on j, -d on i.
+NSCD_HOT_INLINE void roll_apply(BodyRow &a, BodyRow &b, double d)
+{
+  b.w += b.inv_I * d;
+  a.w -= a.inv_I * d;
+}
+
 } // namespace nscd

@@ -6,9 +6,8 @@
 // diagonal W = H M^-1 H^T (diagonal for disks on disks and on axis-aligned walls) and
 // the gap term g/dt; the previous step's impulses warm-start the velocities.
 //
-// Solvers (registry -cd_solver_type): all share the single-contact solve of local2d.hpp,
-// the convergence tests (natural-map error, thesis criteria I and II) and divergence
-// detection. The hybrid of 9.4.1 ("nlgs") is Gauss-Seidel over this rank's contacts and
+// Solvers: the types of the NCP solver object (solver.hpp, -cd_solver_type); the sweep
+// types share the single-contact solve of local2d.hpp. The hybrid of 9.4.1 ("nlgs") is Gauss-Seidel over this rank's contacts and
 // block-Jacobi across ranks: after each sweep an Exchanger refreshes foreign contacts
 // and ghost bodies, and the convergence test is one global reduction.
 #pragma once
@@ -53,15 +52,26 @@ enum class SolveStatus : int { Converged = 0, MaxSweeps = 1, Diverged = 2 };
 enum class MixedPhase : int { Start = 0, Inline = 1, End = 2 };
 // The frictional single-contact kernel of the sweeps (-cd_nlgs_kernel). branch: open /
 // stick / slide decided by branches, cheapest when the states of consecutive rows are
-// predictable (the 511-disk shear cell: 8.3 against 10.7 ns per update); clip: the same
-// values from max/min without data-dependent branches, cheapest when they are not (dense
-// packings of 10^4-10^6 disks: 10-20% less per step, and no slowdown as the pattern
-// randomises over the steps); auto: clip from 4096 owned rows (all ranks) on, else
-// branch. The two solve every single-contact problem to the same value, but inlined into
-// a sweep the compiler may fuse multiply-adds differently, so iterates can differ in the
-// last bits (like a change of compiler flags).
+// predictable (small problems whose sweep order repeats); clip: the same values from
+// max/min without data-dependent branches, cheapest when they are not (dense packings of
+// 10^4 disks and more); auto: clip from 4096 owned rows (all ranks) on, else branch
+// (measured in docs/performance.md). The two solve every single-contact problem to the
+// same value, but inlined into a sweep the compiler may fuse multiply-adds differently,
+// so iterates can differ in the last bits (like a change of compiler flags).
 enum class SweepKernel : int { Auto = 0, Branch = 1, Clip = 2 };
 const char *to_string(SolveStatus s);
+// Why a solve stopped (KSPConvergedReason's convention: > 0 converged, < 0 not).
+enum class NcpReason : int {
+  Iterating = 0,
+  ConvergedTol = 1,         // natural-map error and Signorini residual <= tol
+  ConvergedCriterionI = 2,  // thesis criterion I (local), -cd_convergence local
+  ConvergedCriterionII = 3, // thesis criterion II (global), -cd_convergence global
+  ConvergedEmpty = 4,       // nothing to solve (no contact rows)
+  DivergedMaxSweeps = -1,   // -cd_max_sweeps reached
+  DivergedNanOrInf = -2,    // the error is NaN or Inf
+  DivergedGrowth = -3,      // the error grew by -cd_divergence_factor over its minimum
+  DivergedBreakdown = -4    // the type's own failure (a SNES failure, a failed power iteration)
+};
 
 struct SolverOptions {
   std::string type = "nlgs";
@@ -79,13 +89,10 @@ struct SolverOptions {
   // -cd_boundary_omega: relaxation of the cross-rank rows (owned rows that other ranks
   // hold as foreign rows; they are updated in parallel with those ranks' rows) after every
   // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
-  // block-Jacobi overshoot that makes dense packings diverge or stall: 200 disks on 4
-  // ranks diverged at 1.0 (a cut along a particle layer); a 1000-disk packing on 8 ORB
-  // ranks (p = 0.24) stalls at natural-map error 3e-3..8e-2 for 20 000 sweeps with 0.9
-  // and converges in 670 sweeps with 0.5 (one rank: 590). 0.5 costs +6% sweeps on the
-  // chain and +8% on the lattice at 4 ranks (docs/results.md). An option of the sweep
-  // types: nlgs, jacobi and mixed hand it to Exchanger::exchange() after every sweep;
-  // every other solver (and `colored`, which needs none) passes 1.
+  // block-Jacobi overshoot that makes dense packings diverge or stall (docs/architecture.md,
+  // Parallel design; docs/results.md). An option of the sweep types nlgs, jacobi and mixed,
+  // handed to Exchanger::exchange() after every sweep; 0 (assembled problems only):
+  // automatic, from omega and halved on growth.
   double boundary_omega = 0.5;
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   MixedPhase mixed_phase = MixedPhase::Start;
@@ -96,6 +103,9 @@ struct SolverOptions {
   PetscInt apgd_power_its = 20;    // apgd: power iterations for lambda_max(W)
   PetscInt apgd_s_every = 0;       // apgd: de Saxce term frozen for this many iterations (0: never frozen)
   PetscBool monitor = PETSC_FALSE;
+  // anderson (the wrapping type): the inner sweep type, the window m of the mixing.
+  std::string npc_type = "nlgs";
+  PetscInt anderson_m = 20;
 };
 
 struct SolveStats {
@@ -113,6 +123,7 @@ struct SolveStats {
   double time_exchange = 0;   // seconds in ghost updates and reductions
   double contact_updates = 0; // sum over sweeps of owned contacts updated (all ranks)
   PetscInt sweeps_clip = 0;   // sweeps run with the clip kernel on this rank (SweepKernel)
+  NcpReason reason = NcpReason::Iterating;  // why the solve stopped (status: its summary)
 };
 
 class NcpProblem;
@@ -168,29 +179,5 @@ public:
   // The owned impulses as a distributed Vec on `layout` (block size 2), a copy.
   PetscErrorCode impulses(Vec *R) const;
 };
-
-// Solver registry (STYLE.md: a registered name with one constructor).
-typedef PetscErrorCode (*NcpSolveFn)(NcpProblem &, const SolverOptions &, SolveStats *);
-PetscErrorCode NcpRegisterAll();
-PetscErrorCode NcpRegister(const char *name, NcpSolveFn fn);
-PetscErrorCode NcpSolve(NcpProblem &prob, const SolverOptions &opt, SolveStats *st);
-PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *opt);
-PetscErrorCode SolverOptionsView(const SolverOptions &opt);
-extern PetscFunctionList NcpList;
-
-// Helpers of the shared driver (solve.cpp) for solvers in other files.
-// Sets st->error, st->error_siconos and st->error_signorini from the residual (collective).
-PetscErrorCode NcpFinalError(NcpProblem &prob, SolveStats *st);
-// *n_glob = contacts owned over all ranks; when 0, st->status is set to Converged (nothing
-// to solve). Collective.
-PetscErrorCode NcpCountRows(NcpProblem &prob, SolveStats *st, double *n_glob);
-// Sums the walls' velocity changes of this iteration (P.wall_dv) over the ranks and
-// clears wall_dv (walls are shared by all ranks). Collective.
-PetscErrorCode NcpSyncWalls(NcpProblem &prob);
-// "apgd" (src/ncp/apgd.cpp): accelerated projected gradient with adaptive restart.
-PetscErrorCode NcpSolveAPGD(NcpProblem &prob, const SolverOptions &opt, SolveStats *st);
-// "vi" (src/ncp/vi.cpp): PETSc SNESVI on the frictionless normal LCP through the assembled
-// export (a reference; friction or rolling friction is an error, PETSC_ERR_SUP).
-PetscErrorCode NcpSolveVI(NcpProblem &prob, const SolverOptions &opt, SolveStats *st);
 
 } // namespace nscd

@@ -5,7 +5,7 @@
 #pragma once
 #include "nscd/scene/contacts.hpp"
 #include "nscd/detect/detect.hpp"
-#include "nscd/ncp/ncp.hpp"
+#include "nscd/ncp/solver.hpp"
 #include "nscd/scene/scene.hpp"
 
 #include <petscsys.h>

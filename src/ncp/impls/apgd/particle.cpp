@@ -1,6 +1,6 @@
 // "apgd" for the particle (matrix-free) NCP: accelerated projected gradient with adaptive
-// restart (Mazhar, Heyn, Negrut, Tasora, ACM TOG 34(3) 2015, Alg. APGD), registered in
-// NcpRegisterAll (src/ncp/solve.cpp) as -cd_solver_type apgd.
+// restart (Mazhar, Heyn, Negrut, Tasora, ACM TOG 34(3) 2015, Alg. APGD): the particle
+// realisation of the type apgd (its assembled one: assembled.cpp in this folder).
 //
 // The problem is the one the NLGS sweeps solve, u = W R + q with W = H M^-1 H^T and the
 // gap term in q_n. The "gradient" at impulses y is the de Saxce map
@@ -24,11 +24,12 @@
 //
 // Stopping: the natural-map error ||F|| / ||q|| (the measure of NcpProblem::residual) every
 // -cd_check_interval iterations, whatever -cd_convergence says (criteria I/II measure the
-// change between GS sweeps, meaningless under momentum); NaN/Inf, or growth by
-// -cd_divergence_factor over the minimum after 10 checks, is "diverged" (as in the shared
-// driver). Unless converged, the best checked iterate is returned. Rolling friction is not
+// change between GS sweeps, meaningless under momentum), by the package's convergence test
+// (growth counts after 10 checks, as for the sweeps). Unless converged, the best checked iterate is returned. Rolling friction is not
 // supported (error).
+#include "nscd/base/options.hpp"
 #include "nscd/ncp/kernels.hpp"
+#include "../particle_rows.hpp"
 
 #include <petscsys.h>
 
@@ -42,84 +43,6 @@ namespace nscd {
 
 namespace {
 
-// The owned rows of both lists as one sequence m = 0 .. npp + npw - 1 (layout order).
-struct Rows {
-  NcpProblem &P;
-  ContactList &pp, &pw;
-  PetscInt npp, npw;
-  explicit Rows(NcpProblem &p) : P(p), pp(p.c->pp), pw(p.c->pw), npp(p.c->pp.n_owned), npw(p.c->pw.n_owned) {}
-  PetscInt n() const { return npp + npw; }
-  ContactRow &row(PetscInt m) { return m < npp ? pp.row[m] : pw.row[m - npp]; }
-  double mu(PetscInt m) const
-  {
-    if (!P.friction) return 0.0;
-    return m < npp ? P.mu_p : pw.mu[m - npp];
-  }
-  // Contact velocity (u_n + g/dt, u_t) of row m from the bodies; u_t = 0 without friction.
-  void velocity(PetscInt m, double &un, double &ut)
-  {
-    if (m < npp) {
-      const ContactRow &k = pp.row[m];
-      pp_velocity(k, P.body[k.i], P.body[k.j], un, ut);
-    } else {
-      const ContactRow &k = pw.row[m - npp];
-      pw_velocity(k, P.body[k.i], P.wall[k.j], un, ut);
-    }
-    if (!P.friction) ut = 0;
-  }
-  // Sets row m to (rn, rt) and applies the change to the bodies (and the wall).
-  void set(PetscInt m, double rn, double rt)
-  {
-    if (m < npp) {
-      ContactRow &k = pp.row[m];
-      const double dn = rn - k.rn, dt = rt - k.rt;
-      if (dn != 0 || dt != 0) pp_apply(k, P.body[k.i], P.body[k.j], dn, dt);
-      k.rn = rn; k.rt = rt;
-    } else {
-      ContactRow &k = pw.row[m - npp];
-      const double dn = rn - k.rn, dt = rt - k.rt;
-      if (dn != 0 || dt != 0) {
-        const double dv = pw_apply(k, P.body[k.i], P.wall[k.j], dn, dt);
-        P.wall[k.j].vn += dv;
-        P.wall_dv[k.j] += dv;
-      }
-      k.rn = rn; k.rt = rt;
-    }
-  }
-};
-
-// Projection on K_mu. project_cone_2d (local2d.hpp) leaves (n < 0, t = 0) unprojected when
-// mu = 0 (its "inside" test |t| <= mu n reads 0 <= 0); frictionless rows need n >= 0, t = 0.
-inline void project_cone(double mu, double &n, double &t)
-{
-  if (mu > 0) project_cone_2d(mu, n, t);
-  else {
-    n = std::max(n, 0.0);
-    t = 0;
-  }
-}
-
-// After the owned rows changed: walls summed over ranks, foreign rows and ghosts refreshed.
-// With dot (> 1 rank): the sum over ranks of *dot travels in the walls' reduction.
-PetscErrorCode update_ghosts(NcpProblem &P, PetscMPIInt size, double *dot = nullptr)
-{
-  PetscFunctionBeginUser;
-  if (size > 1) {
-    if (dot) {
-      const size_t nw = P.wall.size();
-      std::vector<double> l(nw + 1), g(nw + 1);
-      std::copy(P.wall_dv.begin(), P.wall_dv.end(), l.begin());
-      l[nw] = *dot;
-      PetscCallMPI(MPI_Allreduce(l.data(), g.data(), (int)(nw + 1), MPI_DOUBLE, MPI_SUM, P.comm));
-      for (size_t k = 0; k < nw; ++k) P.wall[k].vn += g[k] - P.wall_dv[k];
-      std::fill(P.wall_dv.begin(), P.wall_dv.end(), 0.0);
-      *dot = g[nw];
-    } else PetscCall(NcpSyncWalls(P));
-    if (P.exchanger) PetscCall(P.exchanger->exchange(P));
-  }
-  PetscFunctionReturn(0);
-}
-
 // lambda_max(W) by power iteration, W z = H M^-1 H^T z computed on a copy of the problem
 // whose bodies and walls are at rest and whose gap terms are zero.
 PetscErrorCode estimate_lambda_max(NcpProblem &P, PetscInt its, PetscMPIInt size, double *lambda)
@@ -130,7 +53,7 @@ PetscErrorCode estimate_lambda_max(NcpProblem &P, PetscInt its, PetscMPIInt size
     for (ContactRow &k : L->row) k.bias = 0;
   NcpProblem Z;
   P.work_copy(&Z, &C);
-  Rows R(Z);
+  ParticleRows R(Z);
   const PetscInt n = R.n();
   // Start vector from the contact keys (when present), so that L, and with it every
   // iterate, does not depend on the decomposition.
@@ -157,7 +80,7 @@ PetscErrorCode estimate_lambda_max(NcpProblem &P, PetscInt its, PetscMPIInt size
     for (ContactList *Lc : {&C.pp, &C.pw})
       for (ContactRow &k : Lc->row) k.rn = k.rt = 0;
     for (PetscInt m = 0; m < n; ++m) R.set(m, z[2 * m] / nrm, z[2 * m + 1] / nrm);
-    PetscCall(update_ghosts(Z, size));
+    PetscCall(R.update_ghosts());
     loc = 0;
     for (PetscInt m = 0; m < n; ++m) {
       R.velocity(m, z[2 * m], z[2 * m + 1]);
@@ -170,17 +93,16 @@ PetscErrorCode estimate_lambda_max(NcpProblem &P, PetscInt its, PetscMPIInt size
   PetscFunctionReturn(0);
 }
 
-} // namespace
-
-PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *st)
+PetscErrorCode solve_particle(NcpSolver S, NcpProblem &P, SolveStats *st)
 {
+  const SolverOptions &o = S->opt;
   PetscFunctionBeginUser;
   PetscMPIInt size;
   PetscCallMPI(MPI_Comm_size(P.comm, &size));
   *st = SolveStats();
   PetscCheck(!P.rolling, P.comm, PETSC_ERR_SUP,
              "-cd_solver_type apgd does not support rolling friction (mu_r = %g > 0); use nlgs, jacobi or mixed", P.mu_r);
-  Rows R(P);
+  ParticleRows R(P);
   const PetscInt n = R.n();
   double n_glob = 0;
   PetscCall(NcpCountRows(P, st, &n_glob));
@@ -219,14 +141,15 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
   for (PetscInt m = 0; m < n; ++m) {
     const ContactRow &k = R.row(m);
     double rn = k.rn, rt = P.friction ? k.rt : 0.0;
-    project_cone(R.mu(m), rn, rt);
+    project_cone_particle(R.mu(m), rn, rt);
     if (rn != k.rn || rt != k.rt) R.set(m, rn, rt);
     best[2 * m] = rn;
     best[2 * m + 1] = rt;
   }
-  PetscCall(update_ghosts(P, size));
+  PetscCall(R.update_ghosts());
 
-  double best_err = std::numeric_limits<double>::infinity(), err_min = best_err, err = best_err;
+  double best_err = std::numeric_limits<double>::infinity(), err = best_err;
+  NcpConvergenceTest test(o, 10 * o.check_interval, o.min_sweeps);
   double theta = 1, beta = 0, dot = 0;
   const double qn = std::sqrt(P.q_norm2);
   PetscInt k = 0;
@@ -266,37 +189,28 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
         theta = theta_new;
       }
     }
-    bool converged = false, diverged = false;
+    NcpReason reason = NcpReason::Iterating;
     if (check) {
       // The stopping value covers Signorini too (SolveStats::error_signorini).
-      const double F = std::max(std::sqrt(g[0]), std::sqrt(g[3]));
-      err = qn > 0 ? F / qn : F;
-      if (!std::isfinite(err)) diverged = true;
-      else {
-        if (err < best_err) {
-          best_err = err;
-          for (PetscInt m = 0; m < n; ++m) {
-            best[2 * m] = R.row(m).rn;
-            best[2 * m + 1] = R.row(m).rt;
-          }
+      const double eF = qn > 0 ? std::sqrt(g[0]) / qn : std::sqrt(g[0]);
+      const double eS = qn > 0 ? std::sqrt(g[3]) / qn : std::sqrt(g[3]);
+      err = NcpConvergenceTest::value(eF, eS);
+      if (std::isfinite(err) && err < best_err) {
+        best_err = err;
+        for (PetscInt m = 0; m < n; ++m) {
+          best[2 * m] = R.row(m).rn;
+          best[2 * m + 1] = R.row(m).rt;
         }
-        err_min = std::min(err_min, err);
-        if (err > o.divergence_factor * std::max(err_min, 1e-300) && k > 10 * o.check_interval) diverged = true;
-        converged = err <= o.tol;
       }
-      if (o.monitor) PetscCall(PetscPrintf(P.comm, "  apgd it %4" PetscInt_FMT " error %.6e\n", k, err));
-    }
+      reason = test.check(k, eF, eS);
+      NcpMonitorInfo info;
+      info.sweep = k;
+      info.error = err;
+      PetscCall(NcpSolverMonitor(S, info));
+    } else if (k >= o.max_sweeps) reason = NcpReason::DivergedMaxSweeps;
     st->time_exchange += MPI_Wtime() - t1;
-    if (diverged) {
-      st->status = SolveStatus::Diverged;
-      break;
-    }
-    if (converged && k >= o.min_sweeps) {
-      st->status = SolveStatus::Converged;
-      break;
-    }
-    if (k >= o.max_sweeps) {
-      st->status = SolveStatus::MaxSweeps;
+    if (reason != NcpReason::Iterating) {
+      NcpSetReason(st, reason);
       break;
     }
     // Projected step from y_k = x_k + beta (x_k - x_{k-1}) with the de Saxce gradient.
@@ -315,7 +229,7 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
       const double mu = R.mu(m);
       const double gn = un + (s_frozen.empty() ? mu * std::abs(ut) : s_frozen[m]), gt = P.friction ? ut : 0.0;
       double rn = yn - t * gn, rt = yt - t * gt;
-      project_cone(mu, rn, rt);
+      project_cone_particle(mu, rn, rt);
       dot += gn * (rn - xn) + gt * (rt - xt);
       x0[2 * m] = xn;
       x0[2 * m + 1] = xt;
@@ -326,7 +240,7 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
     const double t3 = MPI_Wtime();
     st->time_sweeps += t3 - t2;
     st->contact_updates += n_glob;
-    PetscCall(update_ghosts(P, size, &dot));
+    PetscCall(R.update_ghosts(&dot));
     st->time_exchange += MPI_Wtime() - t3;
   }
   st->sweeps = std::min(k, o.max_sweeps);
@@ -345,10 +259,51 @@ PetscErrorCode NcpSolveAPGD(NcpProblem &P, const SolverOptions &o, SolveStats *s
       }
     }
     for (PetscInt m = 0; m < n; ++m) R.set(m, best[2 * m], best[2 * m + 1]);
-    PetscCall(update_ghosts(P, size));
+    PetscCall(R.update_ghosts());
   }
   PetscCall(NcpFinalError(P, st));
-  if (!std::isfinite(st->error)) st->status = SolveStatus::Diverged;
+  if (!std::isfinite(st->error)) NcpSetReason(st, NcpReason::DivergedNanOrInf);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
+{
+  SolverOptions &o = S->opt;
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscOptionsHeadBegin(PetscOptionsObject, "apgd options");
+  PetscCall(NscdOptionsInt("-apgd_power_its", "apgd: power iterations for lambda_max(W)", "NcpSolverSetFromOptions", o.apgd_power_its, &o.apgd_power_its, &set));
+  PetscCall(NscdOptionsInt("-apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)", "NcpSolverSetFromOptions", o.apgd_s_every, &o.apgd_s_every, &set));
+  PetscOptionsHeadEnd();
+  PetscCheck(o.apgd_power_its >= 1, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sapgd_power_its must be >= 1", S->prefix.c_str());
+  PetscCheck(o.apgd_s_every >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sapgd_s_every must be >= 0", S->prefix.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode view(NcpSolver S, PetscViewer v)
+{
+  PetscFunctionBeginUser;
+  PetscCall(PetscViewerASCIIPrintf(v, "  apgd: power_its %" PetscInt_FMT " s_every %" PetscInt_FMT "\n", S->opt.apgd_power_its, S->opt.apgd_s_every));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode report(NcpSolver S, std::vector<NcpReportField> *f)
+{
+  PetscFunctionBeginUser;
+  f->push_back({"apgd_s_every", (double)S->opt.apgd_s_every, true});
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode NcpCreate_APGD(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  S->ops.setfromoptions = setfromoptions;
+  S->ops.solve_particle = solve_particle;
+  S->ops.solve_assembled = NcpApgdSolveAssembled;
+  S->ops.view = view;
+  S->ops.report = report;
   PetscFunctionReturn(0);
 }
 

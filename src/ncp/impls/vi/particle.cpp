@@ -1,10 +1,10 @@
-// "vi" for the particle (matrix-free) NCP: PETSc's SNESVI as a FRICTIONLESS reference,
-// registered in NcpRegisterAll (src/ncp/solve.cpp) as -cd_solver_type vi.
+// "vi" for the particle (matrix-free) NCP: PETSc's SNESVI as a FRICTIONLESS reference (the
+// particle realisation of the type vi; its assembled one: assembled.cpp in this folder).
 //
 // No solver code of its own: the step's problem is exported to the assembled form
 // (NcpExportAssembled, src/io/export.cpp: W = H M^-1 H^T as a MATMPIAIJ on
 // NcpProblem::layout, q = H v0 + g/dt e_N) and solved by the assembled path's "vi"
-// (solve_vi in src/ncp/assembled.cpp, through assembled_solve): SNESVINEWTONRSLS on the
+// (the same type's assembled solve, through a solver object of type vi): SNESVINEWTONRSLS on the
 // normal LCP 0 <= R_n _|_ W_nn R_n + q_n >= 0 (R_t = 0), LU on the reduced (inactive-set)
 // system in every Newton step (MUMPS on more than one rank). Its SNES options take the
 // prefix -cd_vi_ (e.g. -cd_vi_snes_monitor, -cd_vi_snes_linesearch_type).
@@ -36,6 +36,7 @@
 // PETSC_ERR_SUP.
 #include "nscd/ncp/from_particles.hpp"
 #include "nscd/ncp/kernels.hpp"
+#include "../../solver_impl.hpp"
 
 #include <petscsys.h>
 
@@ -45,8 +46,9 @@
 
 namespace nscd {
 
-PetscErrorCode NcpSolveVI(NcpProblem &P, const SolverOptions &o, SolveStats *st)
+PetscErrorCode NcpViSolveParticle(NcpSolver S, NcpProblem &P, SolveStats *st)
 {
+  const SolverOptions &o = S->opt;
   PetscFunctionBeginUser;
   PetscMPIInt size;
   PetscCallMPI(MPI_Comm_size(P.comm, &size));
@@ -75,17 +77,21 @@ PetscErrorCode NcpSolveVI(NcpProblem &P, const SolverOptions &o, SolveStats *st)
   PetscCall(VecNorm(A.q, NORM_2, &nq_full));
   const double qn = std::sqrt(P.q_norm2);
 
-  AssembledSolveSettings s;
+  SolverOptions s = o;
   s.type = "vi";
   // The assembled vi divides by ||q|| (both components; 1 if zero), the particle error by
   // ||q_n|| (or nothing if zero): the same absolute residual bound.
   s.tol = o.tol * (qn > 0 ? qn : 1.0) / (nq_full > 0 ? nq_full : 1.0);
-  s.max_sweeps = o.max_sweeps;
-  s.divergence_factor = o.divergence_factor;
-  s.monitor = o.monitor;
   AssembledSolveResult res;
   const double t_solve = MPI_Wtime();
-  PetscCall(assembled_solve(A, s, r, u, &res));
+  {
+    NcpSolver V;
+    PetscCall(NcpSolverCreate(P.comm, &V));
+    PetscCall(NcpSolverSetOptions(V, s));
+    V->monitors = S->monitors;
+    PetscCall(NcpSolverSolveAssembled(V, A, r, u, &res));
+    PetscCall(NcpSolverDestroy(&V));
+  }
   st->time_exchange += t_solve - t_start;
   st->time_sweeps = res.time;
 
@@ -105,11 +111,7 @@ PetscErrorCode NcpSolveVI(NcpProblem &P, const SolverOptions &o, SolveStats *st)
     for (PetscInt k = 0; k < npw; ++k, ++m) {
       ContactRow &row = P.c->pw.row[k];
       const double rn = PetscRealPart(ra[2 * m]), dn = rn - row.rn, dt = -row.rt;
-      if (dn != 0 || dt != 0) {
-        const double dv = pw_apply(row, P.body[row.i], P.wall[row.j], dn, dt);
-        P.wall[row.j].vn += dv;
-        P.wall_dv[row.j] += dv;
-      }
+      if (dn != 0 || dt != 0) pw_apply_acc(P, row, P.body[row.i], dn, dt);
       row.rn = rn;
       row.rt = 0;
     }
@@ -123,24 +125,20 @@ PetscErrorCode NcpSolveVI(NcpProblem &P, const SolverOptions &o, SolveStats *st)
   } else std::fill(P.wall_dv.begin(), P.wall_dv.end(), 0.0);
   PetscCall(VecDestroy(&r));
   PetscCall(VecDestroy(&u));
-  PetscCall(assembled_destroy(&A));
+  PetscCall(AssembledDestroy(&A));
   st->time_exchange += MPI_Wtime() - t_back;
 
   st->sweeps = res.sweeps;
   st->contact_updates = n_glob * (double)res.sweeps;
-  if (res.status == "converged") st->status = SolveStatus::Converged;
-  else if (res.status == "diverged") st->status = SolveStatus::Diverged;
-  else st->status = SolveStatus::MaxSweeps;
+  NcpReason reason = res.reason;
   PetscCall(NcpFinalError(P, st));
-  if (!std::isfinite(st->error)) st->status = SolveStatus::Diverged;
-  else if (st->status == SolveStatus::Converged && st->error > o.tol) {
+  if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
+  else if (reason == NcpReason::ConvergedTol && st->error > o.tol) {
     PetscCall(PetscInfo(nullptr, "vi: SNESVI converged (LCP residual %g) but the natural-map error is %g > tol %g\n",
                         res.error_lcp, st->error, o.tol));
-    st->status = SolveStatus::MaxSweeps;
+    reason = NcpReason::DivergedMaxSweeps;
   }
-  if (o.monitor)
-    PetscCall(PetscPrintf(P.comm, "  vi: %s in %" PetscInt_FMT " Newton iterations, natural-map error %.6e (LCP residual %.6e)\n",
-                          to_string(st->status), st->sweeps, st->error, res.error_lcp));
+  NcpSetReason(st, reason);
   PetscFunctionReturn(0);
 }
 

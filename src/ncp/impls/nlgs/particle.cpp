@@ -1,4 +1,5 @@
-// Solvers of the particle NCP behind the registry -cd_solver_type (ncp.hpp).
+// The nlgs family on the particle (matrix-free) realisation: the types nlgs, jacobi, mixed
+// and colored are schedules of one sweep over the contact rows (solver.hpp).
 //
 // nlgs   the thesis's hybrid (4.2.4, 9.4.1): projected nonlinear Gauss-Seidel over this
 //        rank's contacts in random (seeded, reshuffled every sweep), fixed (storage =
@@ -7,13 +8,17 @@
 // jacobi every contact updated from the previous sweep's values (relaxation omega).
 // mixed  a random fraction p of the contacts updated from the previous sweep's values,
 //        the rest sequentially (the experiment of thesis 9.3.2, Fig. 9.2).
-// apgd   accelerated projected gradient (src/ncp/apgd.cpp; natural-map test only).
-// vi     PETSc SNESVI on the frictionless normal LCP through the assembled export
-//        (src/ncp/vi.cpp; a reference: friction is rejected; Newton iterations as sweeps).
-// The sweep solvers share the single-contact solve, the convergence tests (natural-map
-// error, thesis criteria I and II) and the divergence detection of the driver loop below.
+// colored the ranks coloured so that coupled ranks never sweep together (a Gauss-Seidel
+//        order of the domains).
+// Each update is the exact single-contact solve of local2d.hpp. The solve stops by the
+// package's convergence test (natural-map error every -cd_check_interval sweeps) or by
+// the thesis's criteria I and II (-cd_convergence local|global, after every sweep).
+// ParticleMap exposes one sweep as a fixed-point map to the wrapping type anderson.
 #include "nscd/base/options.hpp"
 #include "nscd/ncp/kernels.hpp"
+#include "../../solver_impl.hpp"
+#include "../particle_rows.hpp"
+#include "nlgs.hpp"
 
 #include <petsctime.h>
 
@@ -22,8 +27,6 @@
 #include <numeric>
 
 namespace nscd {
-
-PetscFunctionList NcpList = nullptr;
 
 namespace {
 
@@ -125,9 +128,7 @@ NSCD_HOT_INLINE void roll_update(ContactList &L, PetscInt c, BodyRow &a, BodyRow
   const double lim = mu_r * L.row[c].rn;
   const double t0 = L.tr[c];
   const double t = std::clamp(t0 - L.iWrr[c] * wr, -lim, lim);
-  const double d = t - t0;
-  b.w += b.inv_I * d;
-  a.w -= a.inv_I * d;
+  roll_apply(a, b, t - t0);
   L.tr[c] = t;
 }
 
@@ -167,9 +168,7 @@ NSCD_HOT_INLINE void pw_gs(NcpProblem &P, PetscInt c, double omega, SweepAcc &ac
   WallRow &wl = P.wall[k.j];
   double rn, rt;
   pw_local<K>(k, a, wl, K != 0 ? L.mu[c] : 0.0, omega, rn, rt);
-  const double dv = pw_apply(k, a, wl, rn - k.rn, rt - k.rt);
-  wl.vn += dv;
-  P.wall_dv[k.j] += dv;
+  pw_apply_acc(P, k, a, rn - k.rn, rt - k.rt);
   if (Track) acc.add(k.rn, k.rt, rn, rt);
   k.rn = rn; k.rt = rt;
 }
@@ -182,7 +181,6 @@ struct SweepState {
   Rng rng{1};
 };
 
-enum class Variant { NLGS, Jacobi, Mixed, Colored };
 
 template <int K, bool Rolling, bool Track>
 void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &S, SweepAcc &acc)
@@ -264,9 +262,7 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
     if (!S.parallel[npp + c]) continue;
     ContactRow &k = pw.row[c];
     const double rn = S.pending[2 * (npp + c)], rt = S.pending[2 * (npp + c) + 1];
-    const double dv = pw_apply(k, body[k.i], P.wall[k.j], rn - k.rn, rt - k.rt);
-    P.wall[k.j].vn += dv;
-    P.wall_dv[k.j] += dv;
+    pw_apply_acc(P, k, body[k.i], rn - k.rn, rt - k.rt);
     if (Track) acc.add(k.rn, k.rt, rn, rt);
     k.rn = rn; k.rt = rt;
   }
@@ -373,123 +369,308 @@ PetscErrorCode rank_colors(NcpProblem &P, int *color, int *ncolors)
 // (10-20% per step at 10^4-10^6 disks, docs/performance.md).
 constexpr double kAutoClipRows = 4096;
 
-// The shared driver: sweeps, exchange, convergence test, divergence detection.
-PetscErrorCode run(NcpProblem &P, const SolverOptions &o, Variant var, SolveStats *st)
-{
-  PetscFunctionBeginUser;
-  PetscMPIInt size;
-  PetscCallMPI(MPI_Comm_size(P.comm, &size));
-  *st = SolveStats();
+Variant variant_of(NcpSolver S) { return static_cast<NlgsData *>(S->data)->var; }
+
+// One solve's sweep machinery: state, kernel, colours; one sweep with its exchange.
+struct Sweeper {
+  NcpProblem &P;
+  SolverOptions o;  // omega 0 (the type's default) is 1 on this path
+  Variant var;
+  PetscMPIInt size = 1;
   SweepState S;
-  S.rng = Rng(o.seed);
-  const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned;
-  S.order_pp.resize(npp);
-  std::iota(S.order_pp.begin(), S.order_pp.end(), 0);
-  S.order_pw.resize(npw);
-  std::iota(S.order_pw.begin(), S.order_pw.end(), 0);
-  if (o.order == SweepOrder::Blocked) {
-    S.blocks.resize((npp + o.block_size - 1) / o.block_size);
-    std::iota(S.blocks.begin(), S.blocks.end(), 0);
-  }
-  if (var != Variant::NLGS) {
-    S.parallel.assign(npp + npw, var == Variant::Jacobi ? 1 : 0);
-  }
-  Rng pick(o.seed + 7919);
-  auto draw_parallel = [&]() {
-    for (auto &f : S.parallel) f = (double)(pick.next() >> 11) * 0x1.0p-53 < o.parallel_fraction;
-  };
-  if (var == Variant::Mixed) draw_parallel();
-  const bool track = o.convergence != Convergence::Natural;
-  // SweepKernel: one kernel for every sweep of this solve (clip or branch).
-  double n_owned_glob = 0;
-  PetscCall(NcpCountRows(P, st, &n_owned_glob));
-  const bool clip = P.friction && (o.kernel == SweepKernel::Clip || (o.kernel == SweepKernel::Auto && n_owned_glob >= kAutoClipRows));
-  const SweepFn sweep = pick_sweep(P.friction, P.rolling, track, clip);
   SweepAcc acc;
-  acc.alpha = o.alpha;
+  SweepFn fn = nullptr;
+  bool track = false, clip = false;
   int my_color = 0, ncolors = 1;
-  if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
-  double ravg_prev = -1, ravg_first = -1, err_min = PETSC_MAX_REAL;
-  if (n_owned_glob == 0) PetscFunctionReturn(0);
-  PetscInt it = 0;
-  for (it = 1; it <= o.max_sweeps; ++it) {
-    acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
-    acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
-    double t0 = MPI_Wtime(), t1 = t0;
+  Rng pick;
+  Sweeper(NcpProblem &p, const SolverOptions &opt, Variant v) : P(p), o(opt), var(v), pick(opt.seed + 7919)
+  {
+    if (o.omega <= 0) o.omega = 1.0;
+  }
+
+  PetscErrorCode setup(double n_owned_glob)
+  {
+    PetscFunctionBeginUser;
+    PetscCheck(o.boundary_omega > 0 || var == Variant::Colored, P.comm, PETSC_ERR_ARG_OUTOFRANGE,
+               "-cd_boundary_omega 0 (automatic) exists on assembled problems only: give a value in (0, 1]");
+    PetscCallMPI(MPI_Comm_size(P.comm, &size));
+    S.rng = Rng(o.seed);
+    const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned;
+    S.order_pp.resize(npp);
+    std::iota(S.order_pp.begin(), S.order_pp.end(), 0);
+    S.order_pw.resize(npw);
+    std::iota(S.order_pw.begin(), S.order_pw.end(), 0);
+    if (o.order == SweepOrder::Blocked) {
+      S.blocks.resize((npp + o.block_size - 1) / o.block_size);
+      std::iota(S.blocks.begin(), S.blocks.end(), 0);
+    }
+    if (var != Variant::NLGS) S.parallel.assign(npp + npw, var == Variant::Jacobi ? 1 : 0);
+    if (var == Variant::Mixed) draw_parallel();
+    track = o.convergence != Convergence::Natural;
+    // SweepKernel: one kernel for every sweep of this solve (clip or branch).
+    clip = P.friction && (o.kernel == SweepKernel::Clip || (o.kernel == SweepKernel::Auto && n_owned_glob >= kAutoClipRows));
+    fn = pick_sweep(P.friction, P.rolling, track, clip);
+    acc.alpha = o.alpha;
+    if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
+    PetscFunctionReturn(0);
+  }
+  void draw_parallel()
+  {
+    for (auto &f : S.parallel) f = (double)(pick.next() >> 11) * 0x1.0p-53 < o.parallel_fraction;
+  }
+  // Sweep number `it` (1-based) and the ghost update; *t_sweep: the time of the local work.
+  PetscErrorCode sweep(PetscInt it, double *t_sweep)
+  {
+    PetscFunctionBeginUser;
+    const double t0 = MPI_Wtime();
     if (var == Variant::Colored) {
       for (int c = 0; c < ncolors; ++c) {
         const double ta = MPI_Wtime();
-        if (c == my_color) sweep(P, o, Variant::NLGS, S, acc);
-        st->time_sweeps += MPI_Wtime() - ta;
+        if (c == my_color) fn(P, o, Variant::NLGS, S, acc);
+        *t_sweep += MPI_Wtime() - ta;
         if (size > 1) {
           PetscCall(sync_walls(P));
           if (P.exchanger) PetscCall(P.exchanger->exchange(P));
         }
       }
-      t1 = MPI_Wtime();
     } else {
       if (var == Variant::Mixed && o.mixed_redraw && it > 1) draw_parallel();
-      sweep(P, o, var, S, acc);
-      t1 = MPI_Wtime();
-      st->time_sweeps += t1 - t0;
+      fn(P, o, var, S, acc);
+      *t_sweep += MPI_Wtime() - t0;
       if (size > 1) {
         PetscCall(sync_walls(P));
         if (P.exchanger) PetscCall(P.exchanger->exchange(P, o.boundary_omega));
       }
     }
+    PetscFunctionReturn(0);
+  }
+};
+
+// The nlgs family's solve: sweeps, exchange, the convergence test (natural-map error every
+// -cd_check_interval sweeps, or the thesis's criteria I/II after every sweep).
+PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
+{
+  PetscFunctionBeginUser;
+  *st = SolveStats();
+  Sweeper W(P, Sv->opt, variant_of(Sv));
+  double n_owned_glob = 0;
+  PetscCall(NcpCountRows(P, st, &n_owned_glob));
+  PetscCall(W.setup(n_owned_glob));
+  const SolverOptions &o = W.o;
+  NcpConvergenceTest test(o, 10 * o.check_interval, o.min_sweeps);
+  const bool track = W.track;
+  SweepAcc &acc = W.acc;
+  double ravg_prev = -1, ravg_first = -1;
+  if (n_owned_glob == 0) {
+    NcpSetReason(st, NcpReason::ConvergedEmpty);
+    PetscFunctionReturn(0);
+  }
+  NcpReason reason = NcpReason::DivergedMaxSweeps;
+  PetscInt it = 0;
+  for (it = 1; it <= o.max_sweeps; ++it) {
+    acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
+    acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
+    PetscCall(W.sweep(it, &st->time_sweeps));
+    const double t1 = MPI_Wtime();
     st->contact_updates += n_owned_glob;
-    bool converged = false, diverged = false;
+    NcpReason r = NcpReason::Iterating;
+    NcpMonitorInfo info;
+    info.sweep = it;
+    bool checked = false;
     if (track) {
       double l[4] = {acc.sum_abs, acc.n, acc.fail1, acc.fail2}, g[4];
       PetscCallMPI(MPI_Allreduce(l, g, 4, MPI_DOUBLE, MPI_SUM, P.comm));
       const double ravg = g[1] > 0 ? g[0] / g[1] : 0.0;
-      if (!std::isfinite(ravg)) diverged = true;
+      if (!std::isfinite(ravg)) r = NcpReason::DivergedNanOrInf;
       if (ravg_first < 0) ravg_first = ravg;
-      else if (ravg > o.divergence_factor * std::max(ravg_first, 1e-300)) diverged = true;
+      else if (r == NcpReason::Iterating && ravg > o.divergence_factor * std::max(ravg_first, 1e-300)) r = NcpReason::DivergedGrowth;
       st->crit_local = g[1] > 0 ? g[2] / g[1] : 0.0;
       const double s = ravg + ravg_prev;
       st->crit_global = (ravg_prev >= 0 && s > 0) ? (ravg - ravg_prev) * (ravg - ravg_prev) / (s * s) : 1.0;
-      if (ravg_prev >= 0) {
-        if (o.convergence == Convergence::Global) converged = st->crit_global < o.alpha;
-        else converged = st->crit_local <= 0.1 && g[3] == 0;
-        if (ravg == 0 && ravg_prev == 0) converged = true;
+      if (r == NcpReason::Iterating && ravg_prev >= 0 && it >= o.min_sweeps) {
+        bool conv;
+        if (o.convergence == Convergence::Global) conv = st->crit_global < o.alpha;
+        else conv = st->crit_local <= 0.1 && g[3] == 0;
+        if (ravg == 0 && ravg_prev == 0) conv = true;
+        if (conv) r = o.convergence == Convergence::Global ? NcpReason::ConvergedCriterionII : NcpReason::ConvergedCriterionI;
       }
       ravg_prev = ravg;
+      info.crit_local = st->crit_local;
+      info.crit_global = st->crit_global;
+      checked = true;
     }
     if (!track && (it % o.check_interval == 0 || it == o.max_sweeps)) {
       PetscCall(final_error(P, st));
-      if (!std::isfinite(st->error)) diverged = true;
-      err_min = std::min(err_min, st->error);
-      if (st->error > o.divergence_factor * std::max(err_min, 1e-300) && it > 10 * o.check_interval) diverged = true;
-      converged = st->error <= o.tol && st->error_signorini <= o.tol;
+      r = test.check(it, st->error, st->error_signorini, false);
+      info.error = NcpConvergenceTest::value(st->error, st->error_signorini);
+      checked = true;
     }
     st->time_exchange += MPI_Wtime() - t1;
-    if (o.monitor) {
-      if (track)
-        PetscCall(PetscPrintf(P.comm, "  sweep %4" PetscInt_FMT " crit_I %.3e crit_II %.3e\n", it, st->crit_local, st->crit_global));
-      else if (it % o.check_interval == 0)
-        PetscCall(PetscPrintf(P.comm, "  sweep %4" PetscInt_FMT " error %.6e\n", it, st->error));
-    }
-    if (diverged) {
-      st->status = SolveStatus::Diverged;
-      break;
-    }
-    if (converged && it >= o.min_sweeps) {
-      st->status = SolveStatus::Converged;
+    if (checked) PetscCall(NcpSolverMonitor(Sv, info));
+    if (r != NcpReason::Iterating) {
+      reason = r;
       break;
     }
   }
   st->sweeps = std::min(it, o.max_sweeps);
-  st->sweeps_clip = clip ? st->sweeps : 0;
+  st->sweeps_clip = W.clip ? st->sweeps : 0;
   PetscCall(final_error(P, st));
-  if (!std::isfinite(st->error)) st->status = SolveStatus::Diverged;
+  if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
+  NcpSetReason(st, reason);
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode SolveNLGS(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::NLGS, st); }
-PetscErrorCode SolveJacobi(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::Jacobi, st); }
-PetscErrorCode SolveMixed(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::Mixed, st); }
-PetscErrorCode SolveColored(NcpProblem &P, const SolverOptions &o, SolveStats *st) { return run(P, o, Variant::Colored, st); }
+// The nlgs family's sweep as a fixed-point map on the owned rows' impulses (rn, rt), for
+// the wrapping types: the bodies always hold v0 + M^-1 H^T R of the current iterate.
+class ParticleMap : public NcpSweepMap {
+public:
+  ParticleMap(NcpProblem &p, const SolverOptions &o, Variant v) : P(p), rows(p), W(p, o, v) {}
+  NcpProblem &P;
+  ParticleRows rows;
+  Sweeper W;
+  PetscInt it = 0;
+
+  PetscErrorCode setup()
+  {
+    PetscFunctionBeginUser;
+    SolveStats st;
+    double n_glob = 0;
+    PetscCall(NcpCountRows(P, &st, &n_glob));
+    PetscCheck(!P.rolling, P.comm, PETSC_ERR_SUP, "anderson on the particle path does not support rolling friction (mu_r = %g > 0)", P.mu_r);
+    PetscCheck(W.o.convergence == Convergence::Natural, P.comm, PETSC_ERR_SUP, "anderson stops by the natural-map error only (-cd_convergence natural)");
+    PetscCall(W.setup(n_glob));
+    comm = P.comm;
+    n = 2 * rows.n();
+    updates = n_glob;
+    omega = W.o.omega;
+    omega_b = W.o.boundary_omega;
+    PetscFunctionReturn(0);
+  }
+  void get(double *x) override
+  {
+    for (PetscInt m = 0; m < rows.n(); ++m) {
+      const ContactRow &k = rows.row(m);
+      x[2 * m] = k.rn;
+      x[2 * m + 1] = k.rt;
+    }
+  }
+  PetscErrorCode set(const double *x) override
+  {
+    PetscFunctionBeginUser;
+    for (PetscInt m = 0; m < rows.n(); ++m) rows.set(m, x[2 * m], x[2 * m + 1]);
+    PetscCall(rows.update_ghosts());
+    PetscFunctionReturn(0);
+  }
+  PetscErrorCode sweep(bool) override
+  {
+    double t = 0;
+    PetscFunctionBeginUser;
+    // (always with the exchange: the boundary relaxation is part of the sweep's map)
+    PetscCall(W.sweep(++it, &t));
+    PetscFunctionReturn(0);
+  }
+  PetscErrorCode error(NcpError *e) override
+  {
+    SolveStats st;
+    PetscFunctionBeginUser;
+    PetscCall(final_error(P, &st));
+    e->error = st.error;
+    e->error_siconos = st.error_siconos;
+    e->signorini = st.error_signorini;
+    PetscFunctionReturn(0);
+  }
+  void project(double *x) const override
+  {
+    for (PetscInt m = 0; m < rows.n(); ++m) project_cone_particle(rows.mu(m), x[2 * m], x[2 * m + 1]);
+  }
+};
+
+PetscErrorCode map_particle(NcpSolver Sv, NcpProblem &P, NcpSweepMap **map)
+{
+  PetscFunctionBeginUser;
+  auto *m = new ParticleMap(P, Sv->opt, variant_of(Sv));
+  PetscErrorCode ierr = m->setup();
+  if (ierr) delete m;
+  PetscCall(ierr);
+  *map = m;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject)
+{
+  SolverOptions &o = Sv->opt;
+  const char *orders[] = {"random", "fixed", "blocked"};
+  const char *phases[] = {"start", "inline", "end"};
+  const char *kernels[] = {"auto", "branch", "clip"};
+  PetscBool set;
+  PetscFunctionBeginUser;
+  // The enum options are read as PetscInt by PetscOptionsEList (what PetscOptionsEnum does
+  // inside, the same -help text and messages): a PetscEnum holding 2 is not a valid value of
+  // that one-enumerator C++ type (UBSan, defect 13).
+  PetscInt ord = (PetscInt)o.order, phase = (PetscInt)o.mixed_phase, kern = (PetscInt)o.kernel, seed = (PetscInt)o.seed;
+  const Variant var = variant_of(Sv);
+  PetscOptionsHeadBegin(PetscOptionsObject, "Sweep (nlgs, jacobi, mixed, colored) options");
+  PetscCall(NscdOptionsReal("-omega", "Relaxation factor (0: the type's default; assembled jacobi: min(1, 1.5/lambda_max(D^-1 W)), halved on growth; else 1)", "NcpSolverSetFromOptions", o.omega, &o.omega, &set));
+  if (var != Variant::Colored)
+    PetscCall(NscdOptionsReal("-boundary_omega", "Relaxation of the cross-rank contacts after every sweep (1: thesis; 0: automatic, assembled problems only: from omega, halved on growth)", "NcpSolverSetFromOptions", o.boundary_omega, &o.boundary_omega, &set));
+  PetscCall(PetscOptionsEList("-nlgs_order", "Particle path: contact order in a sweep", "NcpSolverSetFromOptions", orders, 3, orders[ord], &ord, &set));
+  PetscCall(PetscOptionsEList("-nlgs_kernel", "Particle path: frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolverSetFromOptions", kernels, 3, kernels[kern], &kern, &set));
+  PetscCall(NscdOptionsInt("-block_size", "Particle path: contacts per block (order blocked)", "NcpSolverSetFromOptions", o.block_size, &o.block_size, &set));
+  PetscCall(NscdOptionsInt("-solver_seed", "Particle path: seed of the random sweep order", "NcpSolverSetFromOptions", seed, &seed, &set));
+  if (var == Variant::Mixed) {
+    PetscCall(NscdOptionsReal("-parallel_fraction", "mixed: share of contacts updated from old values", "NcpSolverSetFromOptions", o.parallel_fraction, &o.parallel_fraction, &set));
+    PetscCall(PetscOptionsEList("-mixed_phase", "mixed: when the parallel contacts are solved: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolverSetFromOptions", phases, 3, phases[phase], &phase, &set));
+    PetscCall(PetscOptionsBool("-mixed_redraw", "mixed: draw the parallel set anew every sweep (default: once per solve)", "NcpSolverSetFromOptions", o.mixed_redraw, &o.mixed_redraw, &set));
+  }
+  PetscOptionsHeadEnd();
+  o.order = (SweepOrder)ord;
+  o.mixed_phase = (MixedPhase)phase;
+  o.kernel = (SweepKernel)kern;
+  o.seed = (std::uint64_t)seed;
+  PetscCheck(o.omega >= 0 && o.omega < 2, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%somega %g must lie in [0, 2) (0: the type's default)", Sv->prefix.c_str(), o.omega);
+  PetscCheck(o.boundary_omega >= 0 && o.boundary_omega <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sboundary_omega %g must lie in [0, 1] (0: automatic)", Sv->prefix.c_str(), o.boundary_omega);
+  PetscCheck(o.block_size >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sblock_size must be >= 1", Sv->prefix.c_str());
+  PetscCheck(o.parallel_fraction >= 0 && o.parallel_fraction <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sparallel_fraction %g must lie in [0, 1]", Sv->prefix.c_str(), o.parallel_fraction);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode view(NcpSolver Sv, PetscViewer v)
+{
+  const SolverOptions &o = Sv->opt;
+  const char *orders[] = {"random", "fixed", "blocked"};
+  const char *kernels[] = {"auto", "branch", "clip"};
+  PetscFunctionBeginUser;
+  PetscCall(PetscViewerASCIIPrintf(v, "  sweep: omega %g boundary_omega %g order %s kernel %s block_size %" PetscInt_FMT " seed %llu\n", o.omega, o.boundary_omega,
+                                   orders[(int)o.order], kernels[(int)o.kernel], o.block_size, (unsigned long long)o.seed));
+  if (variant_of(Sv) == Variant::Mixed)
+    PetscCall(PetscViewerASCIIPrintf(v, "  mixed: parallel_fraction %g phase %s redraw %s\n", o.parallel_fraction,
+                                     o.mixed_phase == MixedPhase::Start ? "start" : o.mixed_phase == MixedPhase::Inline ? "inline" : "end", o.mixed_redraw ? "every sweep" : "once"));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode destroy(NcpSolver Sv)
+{
+  PetscFunctionBeginUser;
+  delete static_cast<NlgsData *>(Sv->data);
+  Sv->data = nullptr;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode create(NcpSolver Sv, Variant var)
+{
+  PetscFunctionBeginUser;
+  auto *d = new NlgsData;
+  d->var = var;
+  Sv->data = d;
+  Sv->ops.setfromoptions = setfromoptions;
+  Sv->ops.solve_particle = solve_particle;
+  Sv->ops.map_particle = map_particle;
+  Sv->ops.view = view;
+  Sv->ops.destroy = destroy;
+  // nlgs and jacobi exist on the assembled path too (src/ncp/impls/nlgs/assembled.cpp)
+  if (var == Variant::NLGS || var == Variant::Jacobi) PetscCall(NcpNlgsAssembledOps(Sv));
+  PetscFunctionReturn(0);
+}
 
 } // namespace
 
@@ -500,122 +681,14 @@ PetscErrorCode NcpCountRows(NcpProblem &P, SolveStats *st, double *n_glob)
   PetscFunctionBeginUser;
   const double l = (double)(P.c->pp.n_owned + P.c->pw.n_owned);
   PetscCallMPI(MPI_Allreduce(&l, n_glob, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-  if (*n_glob == 0) st->status = SolveStatus::Converged;
+  if (*n_glob == 0) NcpSetReason(st, NcpReason::ConvergedEmpty);
   PetscFunctionReturn(0);
 }
 PetscErrorCode NcpSyncWalls(NcpProblem &P) { return sync_walls(P); }
 
-PetscErrorCode NcpRegister(const char *name, NcpSolveFn fn)
-{
-  PetscFunctionBeginUser;
-  PetscCall(PetscFunctionListAdd(&NcpList, name, fn));
-  PetscFunctionReturn(0);
-}
-
-PetscErrorCode NcpRegisterAll()
-{
-  static bool done = false;
-  PetscFunctionBeginUser;
-  if (done) PetscFunctionReturn(0);
-  done = true;
-  PetscCall(NcpRegister("nlgs", SolveNLGS));
-  PetscCall(NcpRegister("jacobi", SolveJacobi));
-  PetscCall(NcpRegister("mixed", SolveMixed));
-  PetscCall(NcpRegister("colored", SolveColored));
-  PetscCall(NcpRegister("apgd", NcpSolveAPGD));
-  PetscCall(NcpRegister("vi", NcpSolveVI));
-  PetscFunctionReturn(0);
-}
-
-PetscErrorCode NcpSolve(NcpProblem &P, const SolverOptions &o, SolveStats *st)
-{
-  NcpSolveFn fn = nullptr;
-  PetscFunctionBeginUser;
-  PetscCall(NcpRegisterAll());
-  PetscCall(PetscFunctionListFind(NcpList, o.type.c_str(), &fn));
-  PetscCheck(fn, P.comm, PETSC_ERR_ARG_UNKNOWN_TYPE, "Unknown solver type -cd_solver_type %s", o.type.c_str());
-  PetscCall(fn(P, o, st));
-  PetscFunctionReturn(0);
-}
-
-PetscErrorCode SolverOptionsFromCommandLine(SolverOptions *o)
-{
-  char type[64];
-  PetscBool set;
-  const char *orders[] = {"random", "fixed", "blocked"};
-  const char *convs[] = {"natural", "local", "global"};
-  const char *phases[] = {"start", "inline", "end"};
-  const char *kernels[] = {"auto", "branch", "clip"};
-  PetscFunctionBeginUser;
-  PetscCall(NcpRegisterAll());
-  PetscCall(PetscStrncpy(type, o->type.c_str(), sizeof(type)));
-  // The enum options are read as PetscInt by PetscOptionsEList (what PetscOptionsEnum does
-  // inside, the same -help text and messages): a PetscEnum holding 2 is not a valid value of
-  // that one-enumerator C++ type (UBSan, defect 13).
-  PetscInt ord = (PetscInt)o->order, conv = (PetscInt)o->convergence, phase = (PetscInt)o->mixed_phase;
-  PetscInt kern = (PetscInt)o->kernel;
-  PetscInt seed = (PetscInt)o->seed;
-  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Contact solver options", "NCP");
-  PetscCall(PetscOptionsFList("-cd_solver_type", "NCP solver", "NcpSolve", NcpList, type, type, sizeof(type), &set));
-  PetscCall(PetscOptionsEList("-cd_nlgs_order", "Contact order in a sweep", "NcpSolve", orders, 3, orders[ord], &ord, &set));
-  PetscCall(PetscOptionsEList("-cd_nlgs_kernel", "Frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolve", kernels, 3, kernels[kern], &kern, &set));
-  PetscCall(PetscOptionsEList("-cd_convergence", "Stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolve", convs, 3, convs[conv], &conv, &set));
-  PetscCall(NscdOptionsReal("-cd_omega", "Relaxation factor", "NcpSolve", o->omega, &o->omega, &set));
-  PetscCall(NscdOptionsReal("-cd_tol", "Tolerance on the natural-map error ||F||/||q||", "NcpSolve", o->tol, &o->tol, &set));
-  PetscCall(NscdOptionsReal("-cd_alpha", "Threshold of the thesis criteria I and II", "NcpSolve", o->alpha, &o->alpha, &set));
-  PetscCall(NscdOptionsInt("-cd_max_sweeps", "Sweep cap per solve", "NcpSolve", o->max_sweeps, &o->max_sweeps, &set));
-  PetscCall(NscdOptionsInt("-cd_min_sweeps", "Minimum sweeps per solve", "NcpSolve", o->min_sweeps, &o->min_sweeps, &set));
-  PetscCall(NscdOptionsInt("-cd_check_interval", "Sweeps between natural-map error checks", "NcpSolve", o->check_interval, &o->check_interval, &set));
-  PetscCall(NscdOptionsInt("-cd_block_size", "Contacts per block (order blocked)", "NcpSolve", o->block_size, &o->block_size, &set));
-  PetscCall(NscdOptionsReal("-cd_boundary_omega", "nlgs, jacobi, mixed: relaxation of the cross-rank contacts after every sweep (1: thesis)", "NcpSolve", o->boundary_omega, &o->boundary_omega, &set));
-  PetscCall(NscdOptionsReal("-cd_parallel_fraction", "Share of contacts updated from old values (solver mixed)", "NcpSolve", o->parallel_fraction, &o->parallel_fraction, &set));
-  PetscCall(PetscOptionsEList("-cd_mixed_phase", "When the mixed update solves its parallel contacts: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolve", phases, 3, phases[phase], &phase, &set));
-  PetscCall(PetscOptionsBool("-cd_mixed_redraw", "Draw the mixed update's parallel set anew every sweep (default: once per solve)", "NcpSolve", o->mixed_redraw, &o->mixed_redraw, &set));
-  PetscCall(NscdOptionsReal("-cd_divergence_factor", "Error growth over its minimum that counts as divergence", "NcpSolve", o->divergence_factor, &o->divergence_factor, &set));
-  PetscCall(NscdOptionsInt("-cd_solver_seed", "Seed of the random sweep order", "NcpSolve", seed, &seed, &set));
-  PetscCall(NscdOptionsInt("-cd_apgd_power_its", "apgd: power iterations for lambda_max(W)", "NcpSolve", o->apgd_power_its, &o->apgd_power_its, &set));
-  PetscCall(NscdOptionsInt("-cd_apgd_s_every", "apgd: freeze the de Saxce term mu|u_t| for this many iterations, then refresh it and restart (0: refresh every iteration)", "NcpSolve", o->apgd_s_every, &o->apgd_s_every, &set));
-  PetscCall(PetscOptionsBool("-cd_monitor", "Print the convergence of every solve", "NcpSolve", o->monitor, &o->monitor, &set));
-  PetscOptionsEnd();
-  o->type = type;
-  {
-    NcpSolveFn fn = nullptr;
-    PetscCall(PetscFunctionListFind(NcpList, type, &fn));
-    PetscCheck(fn, PETSC_COMM_WORLD, PETSC_ERR_ARG_UNKNOWN_TYPE, "Unknown solver type -cd_solver_type %s (see -help for the list)", type);
-  }
-  o->order = (SweepOrder)ord;
-  o->convergence = (Convergence)conv;
-  o->mixed_phase = (MixedPhase)phase;
-  o->kernel = (SweepKernel)kern;
-  o->seed = (std::uint64_t)seed;
-  PetscCheck(o->omega > 0 && o->omega < 2, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_omega %g must lie in (0, 2)", o->omega);
-  // ||F(0)||/||q|| <= 1 for the natural map: a tolerance of 1 or more accepts r = 0.
-  PetscCheck(o->tol > 0 && o->tol < 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_tol %g must lie in (0, 1): the error ||F||/||q|| of r = 0 is at most 1", o->tol);
-  PetscCheck(o->alpha > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_alpha %g must be positive", o->alpha);
-  PetscCheck(o->max_sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_max_sweeps %" PetscInt_FMT " must be >= 1", o->max_sweeps);
-  PetscCheck(o->check_interval >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_check_interval must be >= 1");
-  PetscCheck(o->block_size >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_block_size must be >= 1");
-  PetscCheck(o->apgd_power_its >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_power_its must be >= 1");
-  PetscCheck(o->apgd_s_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_apgd_s_every must be >= 0");
-  PetscCheck(o->boundary_omega > 0 && o->boundary_omega <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_boundary_omega %g must lie in (0, 1]", o->boundary_omega);
-  PetscCheck(o->parallel_fraction >= 0 && o->parallel_fraction <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_parallel_fraction %g must lie in [0, 1]", o->parallel_fraction);
-  PetscFunctionReturn(0);
-}
-
-PetscErrorCode SolverOptionsView(const SolverOptions &o)
-{
-  const char *orders[] = {"random", "fixed", "blocked"};
-  const char *convs[] = {"natural", "local", "global"};
-  const char *kernels[] = {"auto", "branch", "clip"};
-  PetscFunctionBeginUser;
-  PetscCall(PetscPrintf(PETSC_COMM_WORLD,
-                        "  solver %s order %s kernel %s omega %g boundary_omega %g convergence %s tol %g alpha %g max_sweeps %" PetscInt_FMT " seed %llu\n",
-                        o.type.c_str(), orders[(int)o.order], kernels[(int)o.kernel], o.omega, o.boundary_omega, convs[(int)o.convergence], o.tol, o.alpha,
-                        o.max_sweeps, (unsigned long long)o.seed));
-  if (o.type == "mixed")
-    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  mixed: parallel_fraction %g phase %s redraw %s\n", o.parallel_fraction,
-                          o.mixed_phase == MixedPhase::Start ? "start" : o.mixed_phase == MixedPhase::Inline ? "inline" : "end", o.mixed_redraw ? "every sweep" : "once"));
-  PetscFunctionReturn(0);
-}
+PetscErrorCode NcpCreate_NLGS(NcpSolver S) { return create(S, Variant::NLGS); }
+PetscErrorCode NcpCreate_Jacobi(NcpSolver S) { return create(S, Variant::Jacobi); }
+PetscErrorCode NcpCreate_Mixed(NcpSolver S) { return create(S, Variant::Mixed); }
+PetscErrorCode NcpCreate_Colored(NcpSolver S) { return create(S, Variant::Colored); }
 
 } // namespace nscd

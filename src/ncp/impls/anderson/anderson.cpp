@@ -1,0 +1,497 @@
+// The type anderson: Anderson mixing wrapped around a sweep type (the inner solver,
+// -cd_npc_solver_type nlgs | jacobi | mixed | colored, options prefix -cd_npc_), on both
+// realisations through the inner type's sweep map (NcpSweepMap), as PETSc's SNESANDERSON
+// wraps an inner SNES. x_k+1 = g(x_k) - dG gamma with g = one sweep of the inner type and
+// gamma the least-squares fit of f_k = g(x_k) - x_k by the last m differences dF of f
+// (-cd_anderson_m, default 20).
+//
+// Guards (NcpFixedPointSolve, the loop the assembled nlgs and jacobi run with m = 0): an
+// accelerated step whose error exceeds 10 times the minimum (the sweep map is only
+// piecewise linear: an extrapolation across a change of the contact states can overshoot)
+// is replaced by the plain sweep it was made from and the history is dropped (going back
+// to the best iterate instead makes the deterministic iteration repeat the same
+// overshoot); the history is also dropped after a relaxation halving.
+// The acceleration can also hurt: on a dense frictional 2D packing (tests/test_export.cpp,
+// 191 contacts) it stagnates near 1e-3 where the plain sweeps reach 1e-8 in 45 000
+// sweeps, whatever m, damping or period of the extrapolation. So whenever the best error
+// of the accelerated iterate fails to halve within max(100, 25 m) of its sweeps, a plain
+// iterate is started from its best iterate and both are swept side by side (a race, two
+// sweeps per iteration) until one's best error is 10 times below the other's: the loser
+// is dropped (a lost plain iterate only ends the race: the next stagnant window starts
+// another one; a lost accelerated iterate leaves the plain one for the rest of the
+// solve). The first to reach the tolerance ends the solve. A 10-fold lead, not the
+// progress over one window, decides: plain sweeps from a fresh start gain quickly
+// before their slow rate shows (boxes stack, jacobi, 3 ranks: x 0.73 in 500 plain
+// sweeps against x 0.82 in the stagnant accelerated window, and hundreds of times
+// slower than the accelerated iterate afterwards).
+#include "nscd/base/options.hpp"
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <vector>
+
+#include "../../solver_impl.hpp"
+
+namespace nscd {
+
+namespace {
+
+// Anderson acceleration (type II, Walker & Ni 2011) of a fixed-point map g over the last m
+// steps: with f_k = g(x_k) - x_k, dF = [f_j+1 - f_j], dG = [g_j+1 - g_j] (j = k-m ... k-1),
+// gamma = argmin ||f_k - dF gamma|| and x_k+1 = g(x_k) - dG gamma. On a linear iteration
+// this is GMRES on its fixed-point equation. The columns are the owned parts of the
+// vectors; the Gram matrix dF^T dF is kept up to date by one new column per step, so one
+// step costs 2 m local dot products and one reduction of 2 m numbers. The least-squares
+// problem is solved from the normal equations scaled to a unit diagonal, with a 1e-10
+// regularisation (columns are often nearly parallel); every rank solves the same small
+// system.
+struct Anderson {
+  MPI_Comm comm = MPI_COMM_NULL;
+  PetscInt m = 0, n = 0;
+  std::vector<std::vector<double>> dF, dG;  // ring of m columns
+  std::vector<double> gram;                 // m x m over the ring slots
+  std::vector<double> f_prev, g_prev;
+  PetscInt count = 0;                       // columns stored (<= m)
+  PetscInt next = 0;                        // slot of the next column
+  bool have_prev = false;
+
+  void setup(MPI_Comm c, PetscInt mm, PetscInt nn)
+  {
+    comm = c; m = mm; n = nn;
+    dF.assign(m, std::vector<double>(n));
+    dG.assign(m, std::vector<double>(n));
+    gram.assign(m * m, 0.0);
+    f_prev.assign(n, 0.0); g_prev.assign(n, 0.0);
+    reset();
+  }
+  void reset() { count = 0; next = 0; have_prev = false; }
+
+  // x: in x_k, out x_k+1; g: g(x_k). *accelerated is false (and x = g) when no
+  // extrapolation could be made (first step after a reset, or a degenerate history).
+  PetscErrorCode step(const double *g, double *x, bool *accelerated)
+  {
+    PetscFunctionBeginUser;
+    *accelerated = false;
+    std::vector<double> f(n);
+    for (PetscInt i = 0; i < n; ++i) f[i] = g[i] - x[i];
+    if (have_prev) {
+      const PetscInt sl = next;
+      for (PetscInt i = 0; i < n; ++i) {
+        dF[sl][i] = f[i] - f_prev[i];
+        dG[sl][i] = g[i] - g_prev[i];
+      }
+      next = (next + 1) % m;
+      count = std::min(count + 1, m);
+      // new Gram row (slot sl against the stored slots) and dF^T f, one reduction
+      std::vector<double> loc(2 * m, 0.0), glob(2 * m, 0.0);
+      for (PetscInt j = 0; j < count; ++j) {  // slots in use: 0 .. count-1
+        double a = 0, b = 0;
+        for (PetscInt i = 0; i < n; ++i) {
+          a += dF[sl][i] * dF[j][i];
+          b += dF[j][i] * f[i];
+        }
+        loc[j] = a; loc[m + j] = b;
+      }
+      PetscCallMPI(MPI_Allreduce(loc.data(), glob.data(), (int)(2 * m), MPI_DOUBLE, MPI_SUM, comm));
+      for (PetscInt j = 0; j < count; ++j) gram[sl * m + j] = gram[j * m + sl] = glob[j];
+      const PetscInt k = count;
+      std::vector<double> A(k * k), d(k), rhs(k), gam(k);
+      bool ok = true;
+      for (PetscInt i = 0; i < k; ++i) {
+        d[i] = std::sqrt(gram[i * m + i]);
+        if (!(d[i] > 0) || !std::isfinite(d[i])) ok = false;
+      }
+      if (ok) {
+        for (PetscInt i = 0; i < k; ++i) {
+          for (PetscInt j = 0; j < k; ++j) A[i * k + j] = gram[i * m + j] / (d[i] * d[j]);
+          A[i * k + i] += 1e-10;
+          rhs[i] = glob[m + i] / d[i];
+        }
+        // Cholesky of the small SPD system
+        for (PetscInt j = 0; j < k && ok; ++j) {
+          double s = A[j * k + j];
+          for (PetscInt l = 0; l < j; ++l) s -= A[j * k + l] * A[j * k + l];
+          if (!(s > 0)) { ok = false; break; }
+          A[j * k + j] = std::sqrt(s);
+          for (PetscInt i = j + 1; i < k; ++i) {
+            double t = A[i * k + j];
+            for (PetscInt l = 0; l < j; ++l) t -= A[i * k + l] * A[j * k + l];
+            A[i * k + j] = t / A[j * k + j];
+          }
+        }
+        if (ok) {
+          for (PetscInt i = 0; i < k; ++i) {  // L y = rhs
+            double t = rhs[i];
+            for (PetscInt l = 0; l < i; ++l) t -= A[i * k + l] * gam[l];
+            gam[i] = t / A[i * k + i];
+          }
+          for (PetscInt i = k - 1; i >= 0; --i) {  // L^T z = y
+            double t = gam[i];
+            for (PetscInt l = i + 1; l < k; ++l) t -= A[l * k + i] * gam[l];
+            gam[i] = t / A[i * k + i];
+          }
+          for (PetscInt i = 0; i < k; ++i) {
+            gam[i] /= d[i];
+            if (!std::isfinite(gam[i])) ok = false;
+          }
+        }
+      }
+      std::copy(f.begin(), f.end(), f_prev.begin());
+      std::copy(g, g + n, g_prev.begin());
+      if (ok) {
+        for (PetscInt i = 0; i < n; ++i) {
+          double v = g[i];
+          for (PetscInt j = 0; j < k; ++j) v -= gam[j] * dG[j][i];
+          x[i] = v;
+        }
+        *accelerated = true;
+        PetscFunctionReturn(0);
+      }
+      reset();  // degenerate history: start again from this step
+    }
+    std::copy(f.begin(), f.end(), f_prev.begin());
+    std::copy(g, g + n, g_prev.begin());
+    have_prev = true;
+    std::copy(g, g + n, x);
+    PetscFunctionReturn(0);
+  }
+};
+
+
+// One iterate of the driver: the map holds one of them at a time (loaded); the other
+// keeps its values here.
+struct Iterate {
+  std::vector<double> x, best, xk, g;
+  double err = std::numeric_limits<double>::infinity();
+  double best_err = std::numeric_limits<double>::infinity();
+  double omega = 1, omega_b = 1;
+  int halvings = 0;
+  bool alive = false, accelerate = false, last_accelerated = false;
+  Anderson aa;
+  PetscInt overshoots = 0;
+};
+
+} // namespace
+
+PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, NcpFixedPointStats *st)
+{
+  PetscFunctionBeginUser;
+  const SolverOptions &s = S->opt;
+  const PetscInt n = map.n;
+  const PetscInt aa_window = std::max<PetscInt>(100, 25 * m_aa);
+  Iterate A, B;  // A: the solve's iterate (accelerated when m > 0); B: the plain racer
+  for (Iterate *I : {&A, &B}) {
+    I->x.assign(n, 0.0);
+    I->best.assign(n, 0.0);
+    I->omega = map.omega; I->omega_b = map.omega_b;
+  }
+  A.alive = true;
+  A.accelerate = m_aa > 0;
+  if (A.accelerate) {
+    A.aa.setup(map.comm, m_aa, n);
+    A.xk.assign(n, 0.0);
+    A.g.assign(n, 0.0);
+  }
+  Iterate *loaded = &A;  // the map holds A's start
+  // Makes I the map's iterate (the other one's values saved).
+  auto load = [&](Iterate &I) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    if (loaded != &I) {
+      map.get(loaded->x.data());
+      PetscCall(map.set(I.x.data()));
+      loaded = &I;
+    }
+    map.omega = I.omega;
+    map.omega_b = I.omega_b;
+    PetscFunctionReturn(0);
+  };
+  char note[256];
+  // Error of I's current x after the guards: overshoot of an accelerated step, automatic
+  // relaxation. Collective; every rank takes the same decisions (reduced errors).
+  auto evaluate = [&](Iterate &I, const char *who, PetscInt sweep) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    PetscCall(load(I));
+    for (;;) {
+      NcpError e;
+      PetscCall(map.error(&e));
+      I.err = e.stop_value();
+      if (I.last_accelerated && !(I.err <= 10 * I.best_err)) {
+        PetscCall(map.set(I.aa.g_prev.data()));
+        I.aa.reset();
+        I.last_accelerated = false;
+        ++I.overshoots;
+        PetscCall(PetscSNPrintf(note, sizeof note, "anderson: error %.3e > 10 x best: plain sweep instead, history dropped", I.err));
+        PetscCall(NcpSolverMonitorNote(S, sweep, note));
+        continue;
+      }
+      if (map.adapt >= 0 && I.halvings < 8 && std::isfinite(I.best_err) && !(I.err <= 1e2 * I.best_err)) {
+        PetscCall(map.set(I.best.data()));
+        if (map.adapt == 1) I.omega_b *= 0.5;
+        else I.omega *= 0.5;
+        map.omega = I.omega;
+        map.omega_b = I.omega_b;
+        ++I.halvings;
+        if (I.accelerate) I.aa.reset();
+        I.last_accelerated = false;
+        PetscCall(PetscInfo(nullptr, "%s (%s): error %g > 100 x best %g: relaxation halved to %g\n", S->type.c_str(), who, I.err,
+                            I.best_err, map.adapt == 1 ? I.omega_b : I.omega));
+        PetscCall(PetscSNPrintf(note, sizeof note, "%s relaxation halved to %g", who, map.adapt == 1 ? I.omega_b : I.omega));
+        PetscCall(NcpSolverMonitorNote(S, sweep, note));
+        continue;
+      }
+      break;
+    }
+    if (I.err < I.best_err) {
+      I.best_err = I.err;
+      map.get(I.best.data());
+    }
+    PetscFunctionReturn(0);
+  };
+  // One sweep of I (plus its Anderson step) and the ghost update.
+  auto sweep_once = [&](Iterate &I) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    PetscCall(load(I));
+    const double t0 = MPI_Wtime();
+    if (I.accelerate) map.get(I.xk.data());
+    PetscCall(map.sweep(!I.accelerate));
+    if (I.accelerate) {
+      // g(x_k); xk becomes x_k+1, admissible
+      map.get(I.g.data());
+      bool acc = false;
+      PetscCall(I.aa.step(I.g.data(), I.xk.data(), &acc));
+      if (acc) map.project(I.xk.data());
+      I.last_accelerated = acc;
+      PetscCall(map.set(I.xk.data()));
+    }
+    st->time_sweeps += MPI_Wtime() - t0;
+    PetscFunctionReturn(0);
+  };
+
+  NcpConvergenceTest test(s, 0, 0);
+  PetscInt work = 0;            // sweeps done (both iterates during a race)
+  PetscInt a_sweeps = 0;        // sweeps of A
+  PetscInt phase_start = 0;     // A's sweep count at the start of its current window
+  double phase_best = std::numeric_limits<double>::infinity();
+  PetscInt races = 0, aa_off_sweep = -1;
+  Iterate *winner = &A;
+  NcpReason reason = NcpReason::Iterating;
+  for (;;) {
+    if (A.alive) PetscCall(evaluate(A, "accelerated", work));
+    if (B.alive) PetscCall(evaluate(B, "plain", work));
+    if (A.alive && a_sweeps == 0) phase_best = A.best_err;
+    // the race: a 10-fold lead of the best errors decides
+    if (A.alive && B.alive) {
+      if (!(B.best_err * 10 > A.best_err)) {
+        A.alive = false;
+        aa_off_sweep = work;
+        PetscCall(PetscSNPrintf(note, sizeof note, "anderson: plain iterate 10 x ahead (%.3e against %.3e): plain sweeps from now on", B.best_err, A.best_err));
+        PetscCall(NcpSolverMonitorNote(S, work, note));
+      } else if (!(A.best_err * 10 > B.best_err)) {
+        B.alive = false;
+        phase_start = a_sweeps; phase_best = A.best_err;
+        PetscCall(PetscSNPrintf(note, sizeof note, "anderson: accelerated iterate 10 x ahead (%.3e against %.3e): race ended", A.best_err, B.best_err));
+        PetscCall(NcpSolverMonitorNote(S, work, note));
+      }
+    }
+    // a stagnant accelerated window starts a race
+    if (A.alive && A.accelerate && !B.alive && a_sweeps - phase_start >= aa_window) {
+      if (!(A.best_err <= 0.5 * phase_best) && A.err > s.tol) {
+        B.x = A.best;
+        B.alive = true;
+        B.best_err = std::numeric_limits<double>::infinity();
+        B.omega = A.omega; B.omega_b = A.omega_b; B.halvings = A.halvings;
+        ++races;
+        PetscCall(PetscSNPrintf(note, sizeof note, "anderson: best error x %.3g in %" PetscInt_FMT " sweeps: plain iterate started from the best one", A.best_err / phase_best, aa_window));
+        PetscCall(NcpSolverMonitorNote(S, work, note));
+        PetscCall(evaluate(B, "plain", work));
+      }
+      phase_start = a_sweeps; phase_best = A.best_err;
+    }
+    // the reported iterate: the alive one with the smaller current error
+    winner = !A.alive ? &B : (!B.alive ? &A : (B.err < A.err ? &B : &A));
+    NcpMonitorInfo info;
+    info.sweep = work;
+    info.error = winner->err;
+    PetscCall(NcpSolverMonitor(S, info));
+    reason = test.check(work, winner->err, 0.0);
+    st->sweeps = work;
+    if (reason != NcpReason::Iterating) break;
+    if (A.alive) { PetscCall(sweep_once(A)); ++a_sweeps; ++work; }
+    if (B.alive) { PetscCall(sweep_once(B)); ++work; }
+  }
+  PetscCall(load(*winner));
+  if ((int)reason <= 0) {
+    // not converged: the best iterate seen (the last one may be an extrapolation)
+    Iterate *bi = !A.alive ? &B : (!B.alive ? &A : (B.best_err < A.best_err ? &B : &A));
+    PetscCall(load(*bi));
+    if (std::isfinite(bi->best_err)) PetscCall(map.set(bi->best.data()));
+    winner = bi;
+  }
+  st->reason = reason;
+  st->error = winner->err;
+  st->omega = winner->omega;
+  st->omega_b = winner->omega_b;
+  st->restarts = A.overshoots;
+  st->races = races;
+  st->off_sweep = aa_off_sweep;
+  st->boundary_rows = map.boundary_rows;
+  PetscFunctionReturn(0);
+}
+
+namespace {
+
+struct AndersonData {
+  NcpFixedPointStats last;
+  bool solved = false;
+};
+
+PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
+{
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscOptionsHeadBegin(PetscOptionsObject, "anderson options (the inner solver: -cd_npc_solver_type and -cd_npc_ options)");
+  PetscCall(NscdOptionsInt("-anderson_m", "anderson: the window m of the mixing (last m sweeps)", "NcpSolverSetFromOptions", S->opt.anderson_m, &S->opt.anderson_m, &set));
+  PetscOptionsHeadEnd();
+  PetscCheck(S->opt.anderson_m >= 1 && S->opt.anderson_m <= 100, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_m must be in [1, 100]", S->prefix.c_str());
+  PetscFunctionReturn(0);
+}
+
+// The inner solver, created at the first use (after SetFromOptions or SetOptions).
+PetscErrorCode get_npc(NcpSolver S, NcpSolver *npc)
+{
+  PetscFunctionBeginUser;
+  if (!S->npc) {
+    PetscCheck(S->opt.npc_type != "anderson", S->comm, PETSC_ERR_ARG_WRONG, "anderson cannot wrap anderson (-cd_npc_solver_type)");
+    PetscCall(NcpSolverCreate(S->comm, &S->npc));
+    PetscCall(NcpSolverSetOptionsPrefix(S->npc, (S->prefix + "npc_").c_str()));
+    S->npc->inner = true;
+    SolverOptions o = S->opt;
+    o.type = S->opt.npc_type;
+    PetscCall(NcpSolverSetOptions(S->npc, o));
+  }
+  *npc = S->npc;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode solve_with(NcpSolver S, NcpSweepMap *m, NcpFixedPointStats *fp)
+{
+  PetscFunctionBeginUser;
+  const PetscErrorCode ierr = NcpFixedPointSolve(S, *m, S->opt.anderson_m, fp);
+  AndersonData *d = static_cast<AndersonData *>(S->data);
+  d->last = *fp;
+  d->solved = true;
+  PetscCall(ierr);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Vec u, AssembledSolveResult *res)
+{
+  NcpSolver npc;
+  NcpSweepMap *m = nullptr;
+  PetscFunctionBeginUser;
+  PetscCall(get_npc(S, &npc));
+  PetscCheck(npc->ops.map_assembled, S->comm, PETSC_ERR_SUP, "anderson: the inner type %s has no sweep on assembled problems (nlgs, jacobi)", npc->type.c_str());
+  PetscCall(npc->ops.map_assembled(npc, P, r, &m));
+  std::unique_ptr<NcpSweepMap> own(m);
+  NcpFixedPointStats fp;
+  PetscCall(solve_with(S, m, &fp));
+  // r and u = W r + q of the returned iterate
+  {
+    PetscScalar *a;
+    PetscCall(VecGetArray(r, &a));
+    m->get(a);
+    PetscCall(VecRestoreArray(r, &a));
+    PetscCall(VecGetArray(u, &a));
+    const PetscErrorCode ierr = m->get_u(a);
+    PetscCall(VecRestoreArray(u, &a));
+    PetscCall(ierr);
+  }
+  res->sweeps = fp.sweeps;
+  res->reason = fp.reason;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode solve_particle(NcpSolver S, NcpProblem &P, SolveStats *st)
+{
+  NcpSolver npc;
+  NcpSweepMap *m = nullptr;
+  PetscFunctionBeginUser;
+  *st = SolveStats();
+  double n_glob = 0;
+  PetscCall(NcpCountRows(P, st, &n_glob));
+  if (n_glob == 0) PetscFunctionReturn(0);
+  PetscCall(get_npc(S, &npc));
+  PetscCheck(npc->ops.map_particle, S->comm, PETSC_ERR_SUP, "anderson: the inner type %s has no sweep map on the particle path", npc->type.c_str());
+  const double t0 = MPI_Wtime();
+  PetscCall(npc->ops.map_particle(npc, P, &m));
+  std::unique_ptr<NcpSweepMap> own(m);
+  NcpFixedPointStats fp;
+  PetscCall(solve_with(S, m, &fp));
+  st->sweeps = fp.sweeps;
+  st->time_sweeps = fp.time_sweeps;
+  st->time_exchange = MPI_Wtime() - t0 - fp.time_sweeps;
+  st->contact_updates = n_glob * (double)fp.sweeps;
+  PetscCall(NcpFinalError(P, st));
+  NcpReason reason = fp.reason;
+  if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
+  NcpSetReason(st, reason);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode view(NcpSolver S, PetscViewer v)
+{
+  NcpSolver npc;
+  PetscFunctionBeginUser;
+  PetscCall(get_npc(S, &npc));
+  PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", race window %" PetscInt_FMT " sweeps; inner solver:\n", S->opt.anderson_m,
+                                   std::max<PetscInt>(100, 25 * S->opt.anderson_m)));
+  PetscCall(PetscViewerASCIIPushTab(v));
+  PetscCall(NcpSolverView(npc, v));
+  PetscCall(PetscViewerASCIIPopTab(v));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode report(NcpSolver S, std::vector<NcpReportField> *f)
+{
+  const AndersonData *d = static_cast<AndersonData *>(S->data);
+  PetscFunctionBeginUser;
+  if (!d->solved) PetscFunctionReturn(0);
+  f->push_back({"omega", d->last.omega, false});
+  f->push_back({"anderson", (double)S->opt.anderson_m, true});
+  f->push_back({"anderson_restarts", (double)d->last.restarts, true});
+  f->push_back({"anderson_races", (double)d->last.races, true});
+  f->push_back({"anderson_off_sweep", (double)d->last.off_sweep, true});
+  PetscMPIInt size;
+  PetscCallMPI(MPI_Comm_size(S->comm, &size));
+  if (size > 1 && d->last.boundary_rows >= 0) {
+    f->push_back({"boundary_contacts", (double)d->last.boundary_rows, true});
+    f->push_back({"boundary_omega", d->last.omega_b, false});
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode destroy(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  delete static_cast<AndersonData *>(S->data);
+  S->data = nullptr;
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode NcpCreate_Anderson(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  S->data = new AndersonData;
+  S->ops.setfromoptions = setfromoptions;
+  S->ops.solve_assembled = solve_assembled;
+  S->ops.solve_particle = solve_particle;
+  S->ops.view = view;
+  S->ops.report = report;
+  S->ops.destroy = destroy;
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd
