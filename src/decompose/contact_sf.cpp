@@ -1,0 +1,142 @@
+// The contact SF (thesis 9.4.1): roots are the owned particle-particle rows another rank
+// holds as foreign rows, leaves those foreign rows. After every sweep it broadcasts the
+// owners' impulses and applies each foreign row's change to the local bodies, step (a) of
+// the ghost update (distribute.hpp); also the relaxation of the cross-rank rows
+// (-cd_boundary_omega, docs/architecture.md).
+#include "distributed_impl.hpp"
+#include "nscd/ncp/kernels.hpp"
+
+#include <algorithm>
+
+namespace nscd {
+
+using namespace decompose_impl;
+
+PetscErrorCode Distributed::Impl::build_contact_sf(Simulation &sim)
+{
+  PetscFunctionBeginUser;
+  ContactList &pp = sim.contacts.pp;
+  const PetscInt nown = pp.n_owned, nf = pp.size() - nown;
+  std::vector<std::vector<std::uint64_t>> req(size);
+  for (PetscInt t = 0; t < nf; ++t) req[foreign_owner[t]].push_back(pp.key[nown + t]);
+  std::vector<std::uint64_t> keys;
+  std::vector<int> kcount;
+  PetscCall(alltoallv(comm, req, &keys, &kcount));
+  // A foreign row on rank B has a body native to B, a ghost here: only the owned rows
+  // touching a ghost can be asked for (O(boundary), not a sort of every owned row).
+  const PetscInt nn = sim.scene.p.n_native;
+  std::vector<std::pair<std::uint64_t, PetscInt>> byk;
+  auto candidate = [&](PetscInt k) {
+    if (pp.row[k].i >= nn || pp.row[k].j >= nn) byk.emplace_back(pp.key[k], k);
+  };
+  // The detection listed the owned rows with a ghost (among others): no pass over all.
+  if (own.sent) for (PetscInt k : own.boundary_rows) candidate(k);
+  else for (PetscInt k = 0; k < nown; ++k) candidate(k);
+  std::sort(byk.begin(), byk.end());
+  std::vector<PetscInt> rootidx(byk.size(), -1);  // by position in byk
+  croot.clear();
+  std::vector<std::vector<PetscInt>> rep(size);
+  PetscInt bad = 0;
+  size_t q = 0;
+  for (int src = 0; src < size; ++src)
+    for (int m = 0; m < kcount[src]; ++m, ++q) {
+      auto it = std::lower_bound(byk.begin(), byk.end(), std::make_pair(keys[q], (PetscInt)-1));
+      PetscInt idx = -1;
+      if (it != byk.end() && it->first == keys[q]) {
+        const size_t b = (size_t)(it - byk.begin());
+        if (rootidx[b] < 0) {
+          rootidx[b] = (PetscInt)croot.size();
+          croot.push_back(it->second);
+        }
+        idx = rootidx[b];
+      } else ++bad;
+      rep[src].push_back(idx);
+    }
+  std::vector<PetscInt> ans;
+  std::vector<int> acount;
+  PetscCall(alltoallv(comm, rep, &ans, &acount));
+  std::vector<PetscSFNode> remote(nf);
+  std::vector<size_t> off(size + 1, 0);
+  for (int r = 0; r < size; ++r) off[r + 1] = off[r] + acount[r];
+  std::vector<size_t> next(off.begin(), off.end() - 1);
+  for (PetscInt t = 0; t < nf; ++t) {
+    const int o = foreign_owner[t];
+    const PetscInt idx = ans[next[o]++];
+    if (idx < 0) ++bad;
+    remote[t].rank = o;
+    remote[t].index = std::max(idx, (PetscInt)0);
+  }
+  PetscInt gbad = 0;
+  PetscCallMPI(MPI_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gbad == 0, comm, PETSC_ERR_PLIB,
+             "Decomposition: %" PetscInt_FMT " foreign contacts have no owner row (inconsistent ownership or ghosts)", gbad);
+  if (csf) PetscCall(PetscSFDestroy(&csf));
+  PetscCall(PetscSFCreate(comm, &csf));
+  PetscCall(PetscSFSetGraph(csf, (PetscInt)croot.size(), nf, nullptr, PETSC_COPY_VALUES, remote.data(), PETSC_COPY_VALUES));
+  PetscCall(PetscSFSetUp(csf));
+  cbuf_root.resize((size_t)cu * croot.size());
+  cbuf_leaf.resize((size_t)cu * nf);
+  PetscFunctionReturn(0);
+}
+
+// (a): owners' impulses into the foreign rows; with apply, their changes go to the bodies.
+PetscErrorCode Distributed::Impl::bcast_contacts(ContactList &pp, BodyRow *body, bool apply)
+{
+  PetscFunctionBeginUser;
+  const bool roll = cu == 3;
+  const PetscInt nown = pp.n_owned, nf = pp.size() - nown;
+  for (size_t m = 0; m < croot.size(); ++m) {
+    const PetscInt k = croot[m];
+    cbuf_root[cu * m] = pp.row[k].rn;
+    cbuf_root[cu * m + 1] = pp.row[k].rt;
+    if (roll) cbuf_root[cu * m + 2] = pp.tr[k];
+  }
+  MPI_Datatype unit = roll ? unit3 : unit2;
+  PetscCall(PetscSFBcastBegin(csf, unit, cbuf_root.data(), cbuf_leaf.data(), MPI_REPLACE));
+  PetscCall(PetscSFBcastEnd(csf, unit, cbuf_root.data(), cbuf_leaf.data(), MPI_REPLACE));
+  for (PetscInt t = 0; t < nf; ++t) {
+    ContactRow &row = pp.row[nown + t];
+    const double rn = cbuf_leaf[cu * t], rt = cbuf_leaf[cu * t + 1];
+    if (apply) {
+      const double dn = rn - row.rn, dt = rt - row.rt;
+      if (dn != 0 || dt != 0) pp_apply(row, body[row.i], body[row.j], dn, dt);
+    }
+    row.rn = rn;
+    row.rt = rt;
+    if (roll) {
+      const double tr = cbuf_leaf[cu * t + 2];
+      if (apply) {
+        const double d = tr - pp.tr[nown + t];
+        if (d != 0) {
+          body[row.j].w += body[row.j].inv_I * d;
+          body[row.i].w -= body[row.i].inv_I * d;
+        }
+      }
+      pp.tr[nown + t] = tr;
+    }
+  }
+  PetscFunctionReturn(0);
+}
+
+// Relaxation of the cross-rank rows after a sweep: cbuf_root still holds their values
+// at the start of the sweep (the last broadcast).
+void Distributed::Impl::relax_boundary(ContactList &pp, BodyRow *body, double omega)
+{
+  const bool roll = cu == 3;
+  for (size_t m = 0; m < croot.size(); ++m) {
+    ContactRow &row = pp.row[croot[m]];
+    const double rn0 = cbuf_root[cu * m], rt0 = cbuf_root[cu * m + 1];
+    const double rn = rn0 + omega * (row.rn - rn0), rt = rt0 + omega * (row.rt - rt0);
+    pp_apply(row, body[row.i], body[row.j], rn - row.rn, rt - row.rt);
+    row.rn = rn;
+    row.rt = rt;
+    if (roll) {
+      const double t0 = cbuf_root[cu * m + 2], t = t0 + omega * (pp.tr[croot[m]] - t0), d = t - pp.tr[croot[m]];
+      body[row.j].w += body[row.j].inv_I * d;
+      body[row.i].w -= body[row.i].inv_I * d;
+      pp.tr[croot[m]] = t;
+    }
+  }
+}
+
+} // namespace nscd

@@ -1,0 +1,97 @@
+// Migration at the start of a step (distribute.hpp): natives whose owner changed go to
+// the new owner with the warm-start memory of their contacts, so that the next step's
+// warm start (thesis 9.4.1) does not depend on the partition.
+#include "distributed_impl.hpp"
+
+#include <algorithm>
+
+namespace nscd {
+
+using namespace decompose_impl;
+
+// Migration: natives with dest[k] != rank go there with the warm-start memory of their
+// contacts. Ghosts must have been dropped. Returns the global number moved.
+PetscErrorCode Distributed::Impl::migrate(Simulation &sim, const std::vector<int> &dest, PetscInt *moved)
+{
+  PetscFunctionBeginUser;
+  Particles &p = sim.scene.p;
+  const PetscInt nn = p.n_native;
+  PetscInt nsend = 0;
+  for (PetscInt k = 0; k < nn; ++k) nsend += dest[k] != rank;
+  PetscInt gsend = 0;
+  PetscCallMPI(MPI_Allreduce(&nsend, &gsend, 1, MPIU_INT, MPI_SUM, comm));
+  *moved = gsend;
+  if (gsend == 0) PetscFunctionReturn(0);
+  std::vector<std::vector<PRec>> send(size);
+  std::vector<std::pair<PetscInt, int>> leaving;  // (gid, dest)
+  for (PetscInt k = 0; k < nn; ++k) {
+    if (dest[k] == rank) continue;
+    PRec r;
+    pack(p, k, r);
+    r.root = -1;
+    send[dest[k]].push_back(r);
+    leaving.emplace_back(p.gid[k], dest[k]);
+  }
+  std::sort(leaving.begin(), leaving.end());
+  auto dest_of = [&](std::int64_t gid) -> int {
+    if (gid < 0) return -1;
+    auto it = std::lower_bound(leaving.begin(), leaving.end(), std::make_pair((PetscInt)gid, -1));
+    return (it != leaving.end() && it->first == (PetscInt)gid) ? it->second : -1;
+  };
+  ImpulseMemory &mem = sim.memory;
+  std::vector<std::vector<MemRec>> msend(size);
+  for (size_t e = 0; e < mem.key.size(); ++e) {
+    const std::int32_t a = (std::int32_t)(std::uint32_t)(mem.key[e] >> 32);
+    const std::int32_t b = (std::int32_t)(std::uint32_t)(mem.key[e] & 0xffffffffu);
+    const int da = dest_of(a), db = dest_of(b);
+    const MemRec m{mem.key[e], mem.rn[e], mem.rt[e], e < mem.tr.size() ? mem.tr[e] : 0.0};
+    if (da >= 0) msend[da].push_back(m);
+    if (db >= 0 && db != da) msend[db].push_back(m);
+  }
+  std::vector<PRec> recv;
+  PetscCall(alltoallv(comm, send, &recv, nullptr));
+  std::vector<MemRec> mrecv;
+  PetscCall(alltoallv(comm, msend, &mrecv, nullptr));
+  PetscInt keep = 0;
+  for (PetscInt k = 0; k < nn; ++k)
+    if (dest[k] == rank) {
+      if (keep != k) p.copy(keep, p, k);
+      ++keep;
+    }
+  p.resize(keep + (PetscInt)recv.size());
+  for (size_t q = 0; q < recv.size(); ++q) unpack(recv[q], p, keep + (PetscInt)q);
+  p.n_native = p.size();
+  if (!mrecv.empty()) {
+    // The memory is sorted by key: sort the arrivals only and merge them in (a key
+    // already known here keeps its own value, as with a stable sort of both followed by
+    // a unique). The impulses are not reordered at all: only the positions change.
+    std::stable_sort(mrecv.begin(), mrecv.end(), [](const MemRec &a, const MemRec &b) { return a.key < b.key; });
+    const size_t n0 = mem.key.size();
+    if (mem.tr.size() < n0) mem.tr.resize(n0, 0.0);
+    std::vector<std::uint64_t> key;
+    std::vector<double> rn, rt, tr;
+    key.reserve(n0 + mrecv.size());
+    rn.reserve(n0 + mrecv.size());
+    rt.reserve(n0 + mrecv.size());
+    tr.reserve(n0 + mrecv.size());
+    size_t a = 0, b = 0;
+    while (a < n0 || b < mrecv.size()) {
+      std::uint64_t k;
+      double vn, vt, vr;
+      if (b == mrecv.size() || (a < n0 && mem.key[a] <= mrecv[b].key)) {
+        k = mem.key[a]; vn = mem.rn[a]; vt = mem.rt[a]; vr = mem.tr[a]; ++a;
+      } else {
+        k = mrecv[b].key; vn = mrecv[b].rn; vt = mrecv[b].rt; vr = mrecv[b].tr; ++b;
+      }
+      if (!key.empty() && key.back() == k) continue;  // the first of equal keys stays
+      key.push_back(k); rn.push_back(vn); rt.push_back(vt); tr.push_back(vr);
+    }
+    mem.key.swap(key);
+    mem.rn.swap(rn);
+    mem.rt.swap(rt);
+    mem.tr.swap(tr);
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd
