@@ -60,7 +60,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
                                DetectStats *st, DetectWorkspace *ws = nullptr);
 
 // Detection with the ownership of every row decided as it is found (the distributed step,
-// distribute.cpp): on return the pair rows [0, n_owned) are this rank's in detection order
+// decompose/ownership.cpp): on return the pair rows [0, n_owned) are this rank's in detection order
 // and the rest, in detection order too, are foreign rows (a body native here, the row owned
 // by own.foreign_owner[k - n_owned]); rows of two ghosts not owned here are dropped, and so
 // are the wall rows of ghosts. The same rows in the same order as detect_contacts followed by

@@ -70,7 +70,7 @@ struct RestartState {
   ImpulseMemory memory_in;
 };
 
-struct RestartGathered;  // snapshot.cpp
+struct RestartGathered;  // src/io/snapshot_hdf5.hpp
 
 class SnapshotWriter {
 public:
@@ -175,7 +175,7 @@ PetscErrorCode BcastString(MPI_Comm comm, std::string *s);
 // and fails on every rank together with one message naming the first bad one.
 PetscErrorCode CheckOutputPaths(const std::vector<std::pair<std::string, std::string>> &paths, MPI_Comm comm);
 
-// HDF5 (snapshot.cpp): turns off HDF5's automatic printing of its error stack (the apps
+// HDF5 (snapshot_hdf5.cpp): turns off HDF5's automatic printing of its error stack (the apps
 // report one line instead; RunApp calls it), and the text of the innermost error of the
 // current HDF5 error stack ("" when it is empty).
 void hdf5_errors_quiet();

@@ -42,14 +42,14 @@ struct Particles {
 };
 
 // Every per-particle field besides gid, declared once with where it travels. The storage
-// (clear, reserve, resize, copy), the ghost and migration records (decompose/distribute.cpp)
+// (clear, reserve, resize, copy), the ghost and migration records (decompose/distributed_impl.hpp)
 // and the tile copy (scenes/builders.cpp) are generated from this table, so a field added
 // here travels everywhere. sync says when a rank needs another rank's value:
 enum ParticleSync : unsigned {
   kSyncGhost = 1u,     // sent when a ghost is created (detection and sweeps read it)
   kSyncSweep = 2u,     // refreshed on the ghosts after every sweep (Exchanger)
   kSyncMigrate = 4u,   // moved to the new owner with the particle
-  kSyncSnapshot = 8u,  // written to and read from the snapshots (io/snapshot.cpp)
+  kSyncSnapshot = 8u,  // written to and read from the snapshots (io/snapshot_write.cpp, snapshot_read.cpp)
   kSyncDerived = 16u,  // older snapshots may lack it: derived from the other fields on reading
 };
 struct ParticleField {
