@@ -2,7 +2,8 @@
 // holds as foreign rows, leaves those foreign rows. After every sweep it broadcasts the
 // owners' impulses and applies each foreign row's change to the local bodies, step (a) of
 // the ghost update (distribute.hpp); also the relaxation of the cross-rank rows
-// (-cd_boundary_omega, docs/architecture.md).
+// (-cd_boundary_omega, docs/architecture.md) and the Exchanger that runs both after every
+// sweep.
 #include "distributed_impl.hpp"
 #include "nscd/ncp/kernels.hpp"
 
@@ -137,6 +138,19 @@ void Distributed::Impl::relax_boundary(ContactList &pp, BodyRow *body, double om
       pp.tr[croot[m]] = t;
     }
   }
+}
+
+// The Exchanger: the ghost update after every sweep, (a) then (b). flatten: the kernels
+// above are inlined here, as they were before the split, so that their multiply-adds are
+// vectorised and fused the same way and the iterates stay bit for bit the same.
+__attribute__((flatten)) PetscErrorCode Distributed::exchange(NcpProblem &P, double boundary_omega)
+{
+  PetscFunctionBeginUser;
+  // The relaxation factor is the sweep solver's (Exchanger::exchange); 1: refresh only.
+  if (boundary_omega != 1.0) impl_->relax_boundary(P.c->pp, P.body.data(), boundary_omega);
+  PetscCall(impl_->bcast_contacts(P.c->pp, P.body.data(), true));
+  PetscCall(impl_->bcast_ghosts(P));
+  PetscFunctionReturn(0);
 }
 
 } // namespace nscd

@@ -1,6 +1,6 @@
 // The distributed step (distribute.hpp, thesis 9.4.1-9.4.3): setup, the per-step driver
-// (migration, ghosts, detection with ownership, contact SF, warm start, statistics), the
-// Exchanger of the sweep and the options. The parts live beside it (distributed_impl.hpp).
+// (migration, ghosts, detection with ownership, contact SF, warm start, statistics) and the
+// options. The parts it calls live beside it (distributed_impl.hpp).
 #include "nscd/base/options.hpp"
 #include "distributed_impl.hpp"
 
@@ -246,16 +246,6 @@ void Distributed::neighbor_ranks(std::vector<int> *ranks) const
   ranks->insert(ranks->end(), impl_->foreign_owner.begin(), impl_->foreign_owner.end());
   std::sort(ranks->begin(), ranks->end());
   ranks->erase(std::unique(ranks->begin(), ranks->end()), ranks->end());
-}
-
-PetscErrorCode Distributed::exchange(NcpProblem &P, double boundary_omega)
-{
-  PetscFunctionBeginUser;
-  // The relaxation factor is the sweep solver's (Exchanger::exchange); 1: refresh only.
-  if (boundary_omega != 1.0) impl_->relax_boundary(P.c->pp, P.body.data(), boundary_omega);
-  PetscCall(impl_->bcast_contacts(P.c->pp, P.body.data(), true));
-  PetscCall(impl_->bcast_ghosts(P));
-  PetscFunctionReturn(0);
 }
 
 

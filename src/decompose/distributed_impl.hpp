@@ -1,10 +1,11 @@
 // Private to src/decompose: the state of a Distributed object (distribute.hpp) and the
 // records and collectives its parts share. The distributed step of thesis 9.4.1-9.4.3 is
 // split by responsibility, one file each:
-//   distribute.cpp  setup, the per-step driver (Decomposer::detect), the Exchanger, options
+//   distribute.cpp  setup, the per-step driver (Decomposer::detect), options
 //   ownership.cpp   the global cell grid and geometric partition; who owns each contact row
 //   ghosts.cpp      ghost destinations, ghost creation and the particle SF
-//   contact_sf.cpp  the contact SF over the foreign rows: impulse broadcast and relaxation
+//   contact_sf.cpp  the contact SF over the foreign rows, and the Exchanger (the ghost
+//                   update after every sweep: relaxation, impulse broadcast, ghost bodies)
 //   migration.cpp   natives (and their warm-start memory) to their new owners
 //   balance.cpp     ORB load balancing (Eq. 9.5-9.7) and the graph repartition
 //   state.cpp       the saved decomposition state of an exact restart
