@@ -9,11 +9,14 @@ static const char help[] =
   "Every parameter is a PETSc option under -cd_ (-help lists them with defaults).\n";
 
 // Description: builds a scene from the registry, steps it (detect, assemble, solve,
-// integrate; each a PetscLogEvent), measures (thesis 5.4) and writes the per-step CSV,
-// HDF5/XDMF snapshots and a JSON summary.
+// integrate; each a PetscLogEvent) and hands every step to the recorders that the options
+// set up, as PETSc's TSMonitorSetFromOptions does: the FCLIB export (-cd_export), the
+// measurements of thesis 5.4 (-cd_measure_every), the HDF5/XDMF snapshots (-cd_output),
+// the per-step CSV (-cd_csv, its columns from one table) and the progress lines (unless
+// -cd_quiet); at the end the JSON summary with the time averages over the steady state (5.5).
 //   1. Initialize PETSc/MPI and read the options; print the options in effect.
-//   2. Build (or restart) the scene.
-//   3. Step; measure every -cd_measure_every steps; write snapshots.
+//   2. Build (or restart) the scene and distribute it.
+//   3. Set up the recorders; step, handing every step to them.
 //   4. Write the summary; exit non-zero on a diverged solve when asked to.
 #include "nscd/base/options.hpp"
 #include "nscd/base/version.hpp"
@@ -123,50 +126,323 @@ void add_profile(JsonWriter &m, const std::string &key, const std::vector<Estima
   m.add(key, mean).add(key + "_error", err);
 }
 
-PetscErrorCode Run()
+// -cd_velocity_ramp: the wall speeds go linearly from v_from (at t0) to v_to (at t0 + T).
+struct WallRamp {
+  std::vector<double> v_from, v_to;
+  double t0 = 0, T = 0;
+  void apply(Scene &s, double t) const
+  {
+    const double f = std::min(1.0, std::max(0.0, (t - t0) / T));
+    for (size_t w = 0; w < v_to.size(); ++w) s.walls[w].v_tangent = v_from[w] + f * (v_to[w] - v_from[w]);
+  }
+};
+
+// What one step measured (MeasureRecorder); NaN when the step was not measured.
+struct StepMeasures {
+  double mu_s = NAN, mu_w = NAN, nu = NAN, I_bulk = NAN, I_bound = NAN, wall_ft = NAN, wall_fn = NAN;
+};
+
+// The state of a run that the recorders read (and a few of them write).
+struct RunState {
+  Simulation &sim;
+  const RunOptions &ro;
+  int size = 1;                     // ranks
+  Distributed *dist = nullptr;      // several ranks only
+  StageEvents *ev = nullptr;
+  PetscInt k = 0;                   // the step of this run just done (0-based)
+  StepMeasures m;                   // this step's measurements
+  double t_output = 0, t_measure = 0; // seconds in the snapshots and the measurements so far
+  // Set up with the scene: the compression that prepared it, the inertial number's mass
+  // (thesis Eq. 3.3: the largest disk) and the bulk margin h (clipped to Ly / 3 in a thin
+  // cell), decided once from the start.
+  bool prep_capped = false;
+  PetscInt prep_steps_done = 0;
+  double m_largest = 0, bulk_h = 0, t_run_start = 0;
+  // The end of the run.
+  PetscInt not_converged = 0, diverged_at = -1;
+  double time_total = 0;
+
+  RunState(Simulation &s, const RunOptions &o) : sim(s), ro(o) {}
+  bool last_step() const { return k + 1 == ro.steps; }
+  const DecomposeStats &decomposition() const
+  {
+    static const DecomposeStats none;
+    return dist ? dist->stats() : none;
+  }
+};
+
+// A recorder of the run (PETSc's TSMonitor): solved() after every solve, a diverged one
+// included; step() after every step the run keeps; finish() once after the last step.
+class Recorder {
+public:
+  virtual ~Recorder() = default;
+  virtual PetscErrorCode solved(RunState &) { return 0; }
+  virtual PetscErrorCode step(RunState &) { return 0; }
+  virtual PetscErrorCode finish(RunState &) { return 0; }
+};
+
+// -cd_export: the NCP of one step as an FCLIB file.
+class ExportRecorder : public Recorder {
+public:
+  PetscErrorCode solved(RunState &run) override
+  {
+    PetscFunctionBeginUser;
+    const RunOptions &ro = run.ro;
+    Simulation &sim = run.sim;
+    if (ro.export_step == sim.scene.step || (ro.export_step < 0 && run.last_step())) {
+      char title[128];
+      PetscCall(PetscSNPrintf(title, sizeof(title), "nscd %s step %" PetscInt_FMT, sim.scene.name.c_str(), sim.scene.step));
+      PetscCall(NcpExportFclib(sim.problem, ro.export_file, title));
+      if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "exported the NCP of step %" PetscInt_FMT " to %s\n", sim.scene.step, ro.export_file));
+    }
+    PetscFunctionReturn(0);
+  }
+};
+
+// -cd_measure_every: the measurements of thesis 5.4 (stripe profiles, mu_eff, solid
+// fraction, inertial numbers, wall forces) into RunState::m, and from the start of the
+// averages on (-cd_steady) into the time averages of the summary.
+class MeasureRecorder : public Recorder {
+public:
+  explicit MeasureRecorder(const RunOptions &ro)
+      : avg_((int)ro.average_chunk), steady_auto_(!std::strcmp(ro.steady, "auto")),
+        // -cd_steady fraction: samples from this step on; auto: every sample, the start found at the end.
+        steady_start_(steady_auto_ ? 0 : (PetscInt)std::floor(ro.steady_fraction * ro.steps))
+  {
+  }
+  const ShearAverages &averages() const { return avg_; }
+  bool steady_auto() const { return steady_auto_; }
+
+  PetscErrorCode step(RunState &run) override
+  {
+    PetscFunctionBeginUser;
+    const RunOptions &ro = run.ro;
+    Simulation &sim = run.sim;
+    StepMeasures &m = run.m;
+    const bool measure = (run.k + 1) % ro.measure_every == 0 || run.last_step();
+    if (!measure) PetscFunctionReturn(0);
+    const double t0 = MPI_Wtime();
+    PetscCall(PetscLogEventBegin(run.ev->measure, 0, 0, 0, 0));
+    const Region reg = sample_region(sim.scene);
+    if (reg.height() > ro.stripe_dy) {
+      // Stripes anchored at the bottom wall; the bulk and the boundary layers by -cd_bulk_margin.
+      StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, ro.stripe_dy);
+      const ShearLayers lay = shear_layers(prof, run.bulk_h, run.m_largest, sim.scene.pressure);
+      m.mu_s = lay.mu_bulk;
+      m.I_bulk = lay.I_bulk;
+      m.I_bound = lay.I_boundary;
+      WallForces wf = wall_forces(sim.scene, sim.contacts, PETSC_COMM_WORLD);
+      m.wall_ft = m.wall_fn = 0;
+      for (size_t w = 0; w < wf.ft.size(); ++w) if (wf.axis[w] == 1) { m.wall_ft += wf.ft[w]; m.wall_fn += wf.fn[w]; }
+      m.mu_w = m.wall_fn > 0 ? m.wall_ft / m.wall_fn : NAN;  // this sample's ratio (CSV only)
+      m.nu = solid_fraction(sim.scene, PETSC_COMM_WORLD);
+      if (run.k >= steady_start_) {
+        Coordination z = coordination(sim.scene, sim.contacts, PETSC_COMM_WORLD);
+        Histogram fp = force_orientation(sim.scene, sim.contacts, PETSC_COMM_WORLD, 18);
+        avg_.add(sim.scene.time, {{"mu_eff_stress", m.mu_s}, {"solid_fraction", m.nu}, {"solid_fraction_bulk", lay.nu_bulk},
+                                  {"coordination", z.z}, {"inertial_number", m.I_bulk}, {"inertial_number_boundary", m.I_bound}},
+                 prof, wf, fp);
+      }
+    }
+    PetscCall(PetscLogEventEnd(run.ev->measure, 0, 0, 0, 0));
+    run.t_measure += MPI_Wtime() - t0;
+    PetscFunctionReturn(0);
+  }
+
+private:
+  ShearAverages avg_;
+  bool steady_auto_;
+  PetscInt steady_start_;
+};
+
+// -cd_output: HDF5/XDMF snapshots of the first and the last step and every
+// -cd_output_every steps, each with the restart state of every rank (io.hpp, RestartState).
+class SnapshotRecorder : public Recorder {
+public:
+  PetscErrorCode open(const RunOptions &ro, const std::string &partition)
+  {
+    PetscFunctionBeginUser;
+    restart_.partition = partition;
+    PetscCall(snap_.open(ro.output, PETSC_COMM_WORLD));
+    PetscFunctionReturn(0);
+  }
+  PetscErrorCode step(RunState &run) override
+  {
+    PetscFunctionBeginUser;
+    const RunOptions &ro = run.ro;
+    if (run.k == 0 || run.last_step() || (ro.output_every > 0 && (run.k + 1) % ro.output_every == 0)) PetscCall(write(run));
+    PetscFunctionReturn(0);
+  }
+  // A run of no steps writes the forces of the initial configuration.
+  PetscErrorCode finish(RunState &run) override
+  {
+    PetscFunctionBeginUser;
+    if (run.ro.steps == 0) {
+      PetscCall(run.sim.solve_only());
+      PetscCall(write(run));
+    }
+    PetscCall(snap_.close());
+    PetscFunctionReturn(0);
+  }
+
+private:
+  PetscErrorCode write(RunState &run)
+  {
+    PetscFunctionBeginUser;
+    const double t0 = MPI_Wtime();
+    PetscCall(PetscLogEventBegin(run.ev->output, 0, 0, 0, 0));
+    restart_.memory = &run.sim.memory;
+    restart_.decomposition.clear();
+    if (run.dist) PetscCall(run.dist->save_state(&restart_.decomposition));
+    PetscCall(snap_.write(run.sim.scene, run.sim.contacts, PETSC_COMM_WORLD, &restart_));
+    PetscCall(PetscLogEventEnd(run.ev->output, 0, 0, 0, 0));
+    run.t_output += MPI_Wtime() - t0;
+    PetscFunctionReturn(0);
+  }
+  SnapshotWriter snap_;
+  RestartState restart_;
+};
+
+// The top wall (the last horizontal wall with the particles below it), or null.
+const Wall *top_wall(const Scene &s)
+{
+  const Wall *top = nullptr;
+  for (const Wall &wl : s.walls) if (wl.axis == 1 && wl.side == -1) top = &wl;
+  return top;
+}
+
+// The columns of the per-step CSV, in their order: name and value after a step. The
+// header and every row come from this one table.
+struct CsvColumn {
+  const char *name;
+  double (*value)(const RunState &);
+};
+const CsvColumn kCsvColumns[] = {
+    {"step", [](const RunState &r) { return (double)r.sim.last.step; }},
+    {"time", [](const RunState &r) { return r.sim.last.time; }},
+    {"contacts", [](const RunState &r) { return (double)r.sim.last.contacts; }},
+    {"active", [](const RunState &r) { return (double)r.sim.last.active; }},
+    {"sweeps", [](const RunState &r) { return (double)r.sim.last.solve.sweeps; }},
+    {"status", [](const RunState &r) { return (double)r.sim.last.solve.status; }},
+    {"error", [](const RunState &r) { return r.sim.last.solve.error; }},
+    {"error_siconos", [](const RunState &r) { return r.sim.last.solve.error_siconos; }},
+    {"crit_local", [](const RunState &r) { return r.sim.last.solve.crit_local; }},
+    {"crit_global", [](const RunState &r) { return r.sim.last.solve.crit_global; }},
+    {"max_penetration", [](const RunState &r) { return r.sim.last.max_penetration; }},
+    {"max_coulomb", [](const RunState &r) { return r.sim.last.max_coulomb; }},
+    {"kinetic_energy", [](const RunState &r) { return r.sim.kinetic_energy(); }},  // collective
+    {"t_detect", [](const RunState &r) { return r.sim.last.t_detect; }},
+    {"t_assemble", [](const RunState &r) { return r.sim.last.t_assemble; }},
+    {"t_solve", [](const RunState &r) { return r.sim.last.t_solve; }},
+    {"t_integrate", [](const RunState &r) { return r.sim.last.t_integrate; }},
+    {"t_output", [](const RunState &r) { return r.t_output; }},
+    {"mu_eff_stress", [](const RunState &r) { return r.m.mu_s; }},
+    {"mu_eff_wall", [](const RunState &r) { return r.m.mu_w; }},
+    {"solid_fraction", [](const RunState &r) { return r.m.nu; }},
+    {"wall_top_y", [](const RunState &r) { const Wall *w = top_wall(r.sim.scene); return w ? w->pos : NAN; }},
+    {"boundary_fraction", [](const RunState &r) { return r.decomposition().boundary_fraction; }},
+    {"contact_imbalance", [](const RunState &r) { return r.decomposition().contact_imbalance; }},
+    {"time_imbalance", [](const RunState &r) { return r.decomposition().time_imbalance; }},
+    {"sigma_T", [](const RunState &r) { return r.decomposition().sigma_T; }},
+    {"migrated", [](const RunState &r) { return (double)r.decomposition().migrated; }},
+    {"bytes_per_sweep", [](const RunState &r) { return r.decomposition().bytes_per_sweep; }},
+    {"ghosts", [](const RunState &r) { return (double)r.decomposition().ghosts; }},
+    {"inertial_number", [](const RunState &r) { return r.m.I_bulk; }},
+    {"inertial_number_boundary", [](const RunState &r) { return r.m.I_bound; }},
+    {"wall_ft", [](const RunState &r) { return r.m.wall_ft; }},
+    {"wall_fn", [](const RunState &r) { return r.m.wall_fn; }},
+    {"wall_top_vt", [](const RunState &r) { const Wall *w = top_wall(r.sim.scene); return w ? w->v_tangent : NAN; }},
+};
+
+// -cd_csv (default <output>.csv): one row of kCsvColumns per step.
+class CsvRecorder : public Recorder {
+public:
+  PetscErrorCode open(const char *path)
+  {
+    PetscFunctionBeginUser;
+    std::vector<std::string> names;
+    for (const CsvColumn &c : kCsvColumns) names.push_back(c.name);
+    PetscCall(log_.open(path, names, PETSC_COMM_WORLD));
+    PetscFunctionReturn(0);
+  }
+  PetscErrorCode step(RunState &run) override
+  {
+    PetscFunctionBeginUser;
+    std::vector<double> row;
+    for (const CsvColumn &c : kCsvColumns) row.push_back(c.value(run));
+    PetscCall(log_.row(row));
+    PetscFunctionReturn(0);
+  }
+  PetscErrorCode finish(RunState &) override
+  {
+    PetscFunctionBeginUser;
+    PetscCall(log_.close());
+    PetscFunctionReturn(0);
+  }
+
+private:
+  StepLog log_;
+};
+
+// A progress line every tenth of the run and at its last step (unless -cd_quiet).
+class ProgressRecorder : public Recorder {
+public:
+  PetscErrorCode step(RunState &run) override
+  {
+    PetscFunctionBeginUser;
+    const Simulation &sim = run.sim;
+    if (run.k % std::max<PetscInt>(1, run.ro.steps / 10) == 0 || run.last_step())
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "step %6" PetscInt_FMT " t %9.3f contacts %7" PetscInt_FMT " sweeps %5" PetscInt_FMT " %-10s error %.2e pen %.2e mu_eff %.3f/%.3f\n",
+                            sim.scene.step, sim.scene.time, sim.last.contacts, sim.last.solve.sweeps, to_string(sim.last.solve.status),
+                            sim.last.solve.error, sim.last.max_penetration, run.m.mu_s, run.m.mu_w));
+    PetscFunctionReturn(0);
+  }
+};
+
+// The recorders the options ask for, in the order they see a step: export, measurements
+// (always: the summary and the other recorders read them), snapshots, CSV, progress.
+PetscErrorCode RecordersSetFromOptions(const RunOptions &ro, const std::string &partition,
+                                       std::vector<std::unique_ptr<Recorder>> *list, const MeasureRecorder **measure)
 {
   PetscFunctionBeginUser;
-  PetscMPIInt size;
-  PetscCallMPI(MPI_Comm_size(PETSC_COMM_WORLD, &size));
-  // 1. Options.
-  SceneParams sp;
-  RunOptions ro;
-  Simulation sim;
-  PetscCall(SceneParamsFromCommandLine(&sp));
-  PetscCall(SolverOptionsFromCommandLine(&sim.solver));
-  PetscCall(ReadRunOptions(&ro, &sim));
-  DecomposeOptions dopt;
-  PetscCall(DecomposeOptionsFromCommandLine(&dopt));
-  // Output paths are checked before anything is built: a missing or unwritable folder
-  // fails now, not after the run.
-  const std::string out_base = ro.output;
-  PetscCall(CheckOutputPaths({{"-cd_output", out_base.empty() ? "" : out_base + ".h5"}, {"-cd_output", out_base.empty() ? "" : out_base + ".xdmf"},
-                              {"-cd_csv", ro.csv}, {"-cd_summary", ro.summary}, {"-cd_export", ro.export_file}},
-                             PETSC_COMM_WORLD));
-  if (!ro.quiet) {
-    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", git_revision(), size));
-    PetscCall(SceneParamsView(sp));
-    PetscCall(SolverOptionsView(sim.solver));
-    if (size > 1) PetscCall(DecomposeOptionsView(dopt));
-    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  steps %" PetscInt_FMT " output '%s' every %" PetscInt_FMT " summary '%s' csv '%s' measure_every %" PetscInt_FMT " from_scratch %d\n",
-                          ro.steps, ro.output, ro.output_every, ro.summary, ro.csv, ro.measure_every, (int)ro.from_scratch));
+  if (ro.export_file[0]) list->emplace_back(new ExportRecorder);
+  MeasureRecorder *m = new MeasureRecorder(ro);
+  list->emplace_back(m);
+  *measure = m;
+  if (ro.output[0]) {
+    SnapshotRecorder *s = new SnapshotRecorder;
+    list->emplace_back(s);
+    PetscCall(s->open(ro, partition));
   }
-  // Every option is read by now: report the -cd_ options nothing read (misspellings)
-  // before the scene is built.
-  PetscCall(OptionsReportUnused(PETSC_COMM_WORLD, "nscd-sim", nullptr));
-  // 2. Scene.
+  if (ro.csv[0]) {
+    CsvRecorder *c = new CsvRecorder;
+    list->emplace_back(c);
+    PetscCall(c->open(ro.csv));
+  }
+  if (!ro.quiet) list->emplace_back(new ProgressRecorder);
+  PetscFunctionReturn(0);
+}
+
+// Builds the scene (or restarts it from -cd_load), sets up the velocity ramp and the
+// simulation, and distributes it over the ranks (thesis 9.4.1).
+PetscErrorCode SetUpScene(SceneParams &sp, const DecomposeOptions &dopt, RunState &run, WallRamp *ramp,
+                          std::unique_ptr<Distributed> *dist)
+{
+  PetscFunctionBeginUser;
+  const RunOptions &ro = run.ro;
+  Simulation &sim = run.sim;
   double t_build = MPI_Wtime();
   if (ro.load[0]) sp.prep_steps = 0;  // the geometry comes from the file: skip the compression
   PetscCall(SceneBuild(sp, &sim.scene));
   // The compression stopped at -cd_prep_steps before the packing came to rest (SceneBuild
   // printed a warning): reported in the summary.
-  const bool prep_capped = sim.scene.prep_capped;
-  const PetscInt prep_steps_done = sim.scene.prep_steps;
+  run.prep_capped = sim.scene.prep_capped;
+  run.prep_steps_done = sim.scene.prep_steps;
   // A restart from a snapshot written on as many ranks with the same partition type
   // continues bit for bit: each rank gets its particles in their order, its warm-start
   // memory and the decomposition's state (RestartState).
   RestartState restart;
-  restart.partition = size > 1 ? dopt.type : "none";
+  restart.partition = run.size > 1 ? dopt.type : "none";
   // Wall speeds at the start of the run, the start of a -cd_velocity_ramp: the file's on a
   // restart, rest on a fresh build (the particles then start at rest too).
   std::vector<double> v_from(sim.scene.walls.size(), 0.0);
@@ -204,174 +480,74 @@ PetscErrorCode Run()
     }
   }
   // -cd_velocity_ramp: the target speeds now, the walls start at v_from.
-  std::vector<double> v_to(sim.scene.walls.size());
-  for (size_t w = 0; w < v_to.size(); ++w) v_to[w] = sim.scene.walls[w].v_tangent;
-  const double t_ramp0 = sim.scene.time;
-  auto ramp_walls = [&](double t) {
-    const double f = std::min(1.0, std::max(0.0, (t - t_ramp0) / ro.velocity_ramp));
-    for (size_t w = 0; w < v_to.size(); ++w) sim.scene.walls[w].v_tangent = v_from[w] + f * (v_to[w] - v_from[w]);
-  };
+  ramp->v_from = v_from;
+  ramp->v_to.resize(sim.scene.walls.size());
+  for (size_t w = 0; w < ramp->v_to.size(); ++w) ramp->v_to[w] = sim.scene.walls[w].v_tangent;
+  ramp->t0 = sim.scene.time;
+  ramp->T = ro.velocity_ramp;
   if (ro.velocity_ramp > 0) {
     if (!ro.load[0])
       for (PetscInt q = 0; q < sim.scene.p.size(); ++q) sim.scene.p.vx[q] = sim.scene.p.vy[q] = sim.scene.p.w[q] = 0;
-    ramp_walls(sim.scene.time);
+    ramp->apply(sim.scene, sim.scene.time);
   }
   t_build = MPI_Wtime() - t_build;
   PetscCall(sim.setup());
   // Distribution (thesis 9.4.1): every rank built the same scene; keep this rank's share.
-  std::unique_ptr<Distributed> dist;
-  if (size > 1) {
-    PetscCall(DistributedSetup(sim, dopt, &dist, restart.exact ? &restart.decomposition : nullptr));
-    if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "decomposition: %s\n", dist->describe().c_str()));
+  if (run.size > 1) {
+    PetscCall(DistributedSetup(sim, dopt, dist, restart.exact ? &restart.decomposition : nullptr));
+    if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "decomposition: %s\n", (*dist)->describe().c_str()));
   }
+  run.dist = dist->get();
   // The inertial number's mass (thesis Eq. 3.3: the largest disk) and the bulk margin h,
   // clipped to Ly / 3 in a thin cell (decided once, from the height at the start).
-  const double m_largest = largest_disk_mass(sim.scene, PETSC_COMM_WORLD);
+  run.m_largest = largest_disk_mass(sim.scene, PETSC_COMM_WORLD);
   const double Ly0 = sample_region(sim.scene).height();
-  const double bulk_h = bulk_margin(ro.bulk_margin, Ly0);
-  if (bulk_h < ro.bulk_margin && !ro.quiet)
+  run.bulk_h = bulk_margin(ro.bulk_margin, Ly0);
+  if (run.bulk_h < ro.bulk_margin && !ro.quiet)
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "note: -cd_bulk_margin %g clipped to %g = Ly/3 (Ly = %g): the bulk is %g < y < %g above the bottom wall\n",
-                          ro.bulk_margin, bulk_h, Ly0, bulk_h, Ly0 - bulk_h));
-  StageEvents *ev;
-  PetscCall(RegisterEvents(&ev));
+                          ro.bulk_margin, run.bulk_h, Ly0, run.bulk_h, Ly0 - run.bulk_h));
+  PetscCall(RegisterEvents(&run.ev));
   if (!ro.quiet)
     PetscCall(PetscPrintf(PETSC_COMM_WORLD, "scene %s: %" PetscInt_FMT " disks, %d walls, box [%g, %g] x [%g, %g]%s, built in %.2f s\n",
                           sim.scene.name.c_str(), sim.scene.n_global, (int)sim.scene.walls.size(), sim.scene.box.xlo, sim.scene.box.xhi,
                           sim.scene.box.ylo, sim.scene.box.yhi, sim.scene.box.periodic_x ? " periodic in x" : "", t_build));
+  PetscFunctionReturn(0);
+}
 
-  // 3. Step, measure, write.
-  SnapshotWriter snap;
-  if (ro.output[0]) PetscCall(snap.open(ro.output, PETSC_COMM_WORLD));
-  StepLog log;
-  const std::vector<std::string> cols = {"step", "time", "contacts", "active", "sweeps", "status", "error", "error_siconos",
-                                         "crit_local", "crit_global", "max_penetration", "max_coulomb", "kinetic_energy",
-                                         "t_detect", "t_assemble", "t_solve", "t_integrate", "t_output", "mu_eff_stress",
-                                         "mu_eff_wall", "solid_fraction", "wall_top_y", "boundary_fraction", "contact_imbalance",
-                                         "time_imbalance", "sigma_T", "migrated", "bytes_per_sweep", "ghosts", "inertial_number",
-                                         "inertial_number_boundary", "wall_ft", "wall_fn", "wall_top_vt"};
-  if (ro.csv[0]) PetscCall(log.open(ro.csv, cols, PETSC_COMM_WORLD));
-  ShearAverages avg((int)ro.average_chunk);
-  double t_output = 0, t_measure = 0;
-  const bool steady_auto = !std::strcmp(ro.steady, "auto");
-  // -cd_steady fraction: samples from this step on; auto: every sample, the start found at the end.
-  const PetscInt steady_start = steady_auto ? 0 : (PetscInt)std::floor(ro.steady_fraction * ro.steps);
-  const double t_run_start = sim.scene.time;
-  auto write_snapshot = [&]() -> PetscErrorCode {
-    PetscFunctionBeginUser;
-    const double t0 = MPI_Wtime();
-    PetscCall(PetscLogEventBegin(ev->output, 0, 0, 0, 0));
-    restart.memory = &sim.memory;
-    restart.decomposition.clear();
-    if (dist) PetscCall(dist->save_state(&restart.decomposition));
-    PetscCall(snap.write(sim.scene, sim.contacts, PETSC_COMM_WORLD, &restart));
-    PetscCall(PetscLogEventEnd(ev->output, 0, 0, 0, 0));
-    t_output += MPI_Wtime() - t0;
-    PetscFunctionReturn(0);
-  };
-  PetscInt not_converged = 0, diverged_at = -1;
-  const double t_run = MPI_Wtime();
-  for (PetscInt k = 0; k < ro.steps; ++k) {
-    if (ro.from_scratch) sim.clear_impulses();
-    if (ro.velocity_ramp > 0) ramp_walls(sim.scene.time + sim.scene.dt);  // the speed at the end of the step
-    PetscCall(sim.step());
-    if (sim.last.solve.status != SolveStatus::Converged) ++not_converged;
-    if (ro.export_file[0] && (ro.export_step == sim.scene.step || (ro.export_step < 0 && k + 1 == ro.steps))) {
-      char title[128];
-      PetscCall(PetscSNPrintf(title, sizeof(title), "nscd %s step %" PetscInt_FMT, sim.scene.name.c_str(), sim.scene.step));
-      PetscCall(NcpExportFclib(sim.problem, ro.export_file, title));
-      if (!ro.quiet) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "exported the NCP of step %" PetscInt_FMT " to %s\n", sim.scene.step, ro.export_file));
-    }
-    if (sim.last.solve.status == SolveStatus::Diverged) {
-      // The scene was left at the start of the step (Simulation::hold_on_divergence): stop
-      // here, write the summary, exit non-zero.
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: the solve of step %" PetscInt_FMT " diverged (error %g after %" PetscInt_FMT " sweeps): the run stops there\n",
-                            sim.scene.step + 1, sim.last.solve.error, sim.last.solve.sweeps));
-      diverged_at = sim.scene.step + 1;
-      break;
-    }
-    double mu_s = NAN, mu_w = NAN, nu = NAN, I_bulk = NAN, I_bound = NAN, wall_ft = NAN, wall_fn = NAN;
-    const bool measure = (k + 1) % ro.measure_every == 0 || k + 1 == ro.steps;
-    if (measure) {
-      const double t0 = MPI_Wtime();
-      PetscCall(PetscLogEventBegin(ev->measure, 0, 0, 0, 0));
-      const Region reg = sample_region(sim.scene);
-      if (reg.height() > ro.stripe_dy) {
-        // Stripes anchored at the bottom wall; the bulk and the boundary layers by -cd_bulk_margin.
-        StripeProfile prof = stripe_profile(sim.scene, sim.contacts, PETSC_COMM_WORLD, reg.ylo, reg.yhi, ro.stripe_dy);
-        const ShearLayers lay = shear_layers(prof, bulk_h, m_largest, sim.scene.pressure);
-        mu_s = lay.mu_bulk;
-        I_bulk = lay.I_bulk;
-        I_bound = lay.I_boundary;
-        WallForces wf = wall_forces(sim.scene, sim.contacts, PETSC_COMM_WORLD);
-        wall_ft = wall_fn = 0;
-        for (size_t w = 0; w < wf.ft.size(); ++w) if (wf.axis[w] == 1) { wall_ft += wf.ft[w]; wall_fn += wf.fn[w]; }
-        mu_w = wall_fn > 0 ? wall_ft / wall_fn : NAN;  // this sample's ratio (CSV only)
-        nu = solid_fraction(sim.scene, PETSC_COMM_WORLD);
-        if (k >= steady_start) {
-          Coordination z = coordination(sim.scene, sim.contacts, PETSC_COMM_WORLD);
-          Histogram fp = force_orientation(sim.scene, sim.contacts, PETSC_COMM_WORLD, 18);
-          avg.add(sim.scene.time, {{"mu_eff_stress", mu_s}, {"solid_fraction", nu}, {"solid_fraction_bulk", lay.nu_bulk},
-                                   {"coordination", z.z}, {"inertial_number", I_bulk}, {"inertial_number_boundary", I_bound}},
-                  prof, wf, fp);
-        }
-      }
-      PetscCall(PetscLogEventEnd(ev->measure, 0, 0, 0, 0));
-      t_measure += MPI_Wtime() - t0;
-    }
-    const bool out = snap.is_open() && (k == 0 || k + 1 == ro.steps || (ro.output_every > 0 && (k + 1) % ro.output_every == 0));
-    if (out) PetscCall(write_snapshot());
-    if (log.is_open()) {
-      const StepRecord &r = sim.last;
-      double wall_top = NAN, wall_top_vt = NAN;
-      for (const Wall &wl : sim.scene.walls) if (wl.axis == 1 && wl.side == -1) { wall_top = wl.pos; wall_top_vt = wl.v_tangent; }
-      DecomposeStats ds;
-      if (dist) ds = dist->stats();
-      PetscCall(log.row({(double)r.step, r.time, (double)r.contacts, (double)r.active, (double)r.solve.sweeps, (double)r.solve.status,
-                         r.solve.error, r.solve.error_siconos, r.solve.crit_local, r.solve.crit_global, r.max_penetration,
-                         r.max_coulomb, sim.kinetic_energy(), r.t_detect, r.t_assemble, r.t_solve, r.t_integrate, t_output, mu_s, mu_w,
-                         nu, wall_top, ds.boundary_fraction, ds.contact_imbalance, ds.time_imbalance, ds.sigma_T,
-                         (double)ds.migrated, ds.bytes_per_sweep, (double)ds.ghosts, I_bulk, I_bound, wall_ft, wall_fn, wall_top_vt}));
-    }
-    if (!ro.quiet && (k % std::max<PetscInt>(1, ro.steps / 10) == 0 || k + 1 == ro.steps))
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "step %6" PetscInt_FMT " t %9.3f contacts %7" PetscInt_FMT " sweeps %5" PetscInt_FMT " %-10s error %.2e pen %.2e mu_eff %.3f/%.3f\n",
-                            sim.scene.step, sim.scene.time, sim.last.contacts, sim.last.solve.sweeps, to_string(sim.last.solve.status),
-                            sim.last.solve.error, sim.last.max_penetration, mu_s, mu_w));
-  }
-  const double time_total = MPI_Wtime() - t_run;
-  if (snap.is_open() && ro.steps == 0) {
-    PetscCall(sim.solve_only());
-    PetscCall(write_snapshot());
-  }
-  if (snap.is_open()) PetscCall(snap.close());
-  if (log.is_open()) PetscCall(log.close());
-
-  // 4. Summary.
+// The JSON summary of the run (printed, and written to -cd_summary): totals, the
+// decomposition, and the time averages of thesis 5.4 over the steady state (5.5).
+PetscErrorCode Summary(const RunState &run, const DecomposeOptions &dopt, const MeasureRecorder &meas)
+{
+  PetscFunctionBeginUser;
+  const Simulation &sim = run.sim;
+  const RunOptions &ro = run.ro;
+  const ShearAverages &avg = meas.averages();
   const double ns = sim.contact_updates > 0 ? 1e9 * sim.time_sweeps / sim.contact_updates : 0;
   JsonWriter js;
   js.add("scene", sim.scene.name).add("particles", (long long)sim.scene.n_global).add("contacts", (long long)sim.last.contacts)
-    .add("active_contacts", (long long)sim.last.active).add("ranks", (long long)size).add("steps", (long long)sim.steps_done)
+    .add("active_contacts", (long long)sim.last.active).add("ranks", (long long)run.size).add("steps", (long long)sim.steps_done)
     .add("dt", sim.scene.dt).add("time", sim.scene.time).add("solver", sim.solver.type)
     .add("sweeps_total", (long long)sim.sweeps_total).add("sweeps_last", (long long)sim.last.solve.sweeps)
     .add("kernel", sim.solver.kernel == SweepKernel::Auto ? "auto" : sim.solver.kernel == SweepKernel::Clip ? "clip" : "branch")
     .add("sweeps_clip_total", (long long)sim.sweeps_clip_total)
-    .add("status_last", to_string(sim.last.solve.status)).add("not_converged_steps", (long long)not_converged)
-    .add("diverged_steps", (long long)sim.n_diverged).add("stopped_at_step", (long long)diverged_at).add("error_last", sim.last.solve.error)
+    .add("status_last", to_string(sim.last.solve.status)).add("not_converged_steps", (long long)run.not_converged)
+    .add("diverged_steps", (long long)sim.n_diverged).add("stopped_at_step", (long long)run.diverged_at).add("error_last", sim.last.solve.error)
     .add("error_siconos_last", sim.last.solve.error_siconos).add("error_signorini_last", sim.last.solve.error_signorini).add("max_penetration", sim.last.max_penetration)
     .add("max_coulomb_violation", sim.last.max_coulomb).add("time_detect", sim.time_detect).add("time_assemble", sim.time_assemble)
-    .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", t_output)
-    .add("time_measure", t_measure).add("time_total", time_total).add("time_sweeps", sim.time_sweeps)
+    .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", run.t_output)
+    .add("time_measure", run.t_measure).add("time_total", run.time_total).add("time_sweeps", sim.time_sweeps)
     .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", git_revision())
-    .add("prep_steps_done", (long long)prep_steps_done).add("prep_capped", prep_capped)
+    .add("prep_steps_done", (long long)run.prep_steps_done).add("prep_capped", run.prep_capped)
     // Same options and rank count give bitwise the same run unless orb balances on measured
     // times (docs/build-and-run.md, "Failure behaviour and reproducibility").
-    .add("reproducible", !dist || dist->reproducible());
-  if (dist) {
-    const DecomposeStats &ds = dist->stats();
+    .add("reproducible", !run.dist || run.dist->reproducible());
+  if (run.dist) {
+    const DecomposeStats &ds = run.dist->stats();
     JsonWriter d;
     d.add("partition_type", dopt.type).add("boundary_fraction", ds.boundary_fraction).add("contact_imbalance", ds.contact_imbalance)
       .add("time_imbalance", ds.time_imbalance).add("sigma_T", ds.sigma_T).add("migrated_last", (long long)ds.migrated)
       .add("bytes_per_sweep", ds.bytes_per_sweep).add("ghosts", (long long)ds.ghosts).add("rebalances", (long long)ds.n_rebalance)
-      .add("repartitions", (long long)ds.n_repartition).add("describe", dist->describe());
+      .add("repartitions", (long long)ds.n_repartition).add("describe", run.dist->describe());
     js.add("partition", d);
   } else {
     JsonWriter d;
@@ -383,21 +559,21 @@ PetscErrorCode Run()
     // their error) or, with -cd_steady fraction, every sample kept.
     SteadyState ss;
     ss.reached = true;
-    if (steady_auto) ss = detect_steady_state({avg.series("solid_fraction"), avg.series("mu_eff_stress")}, (int)ro.steady_windows);
+    if (meas.steady_auto()) ss = detect_steady_state({avg.series("solid_fraction"), avg.series("mu_eff_stress")}, (int)ro.steady_windows);
     const long start = ss.start;
     const double t_ss = avg.time()[std::min<long>(start, avg.samples() - 1)];
     JsonWriter m, stats, st;
-    st.add("mode", ro.steady).add("reached", ss.reached).add("t_ss", ss.reached ? t_ss : NAN).add("t_start", t_run_start)
+    st.add("mode", ro.steady).add("reached", ss.reached).add("t_ss", ss.reached ? t_ss : NAN).add("t_start", run.t_run_start)
       .add("averages_from_time", t_ss).add("start_sample", (long long)start).add("window_samples", (long long)ss.window)
       .add("samples_measured", (long long)avg.samples());
     if (!ss.reached)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: no steady state detected (nu and mu_eff still drift over the %" PetscInt_FMT " windows): averages over the last half of the samples, from t = %g; run longer\n",
                             ro.steady_windows, t_ss));
-    else if (steady_auto && !ro.quiet)
+    else if (meas.steady_auto() && !ro.quiet)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "steady state from t_ss = %g (sample %ld of %ld; windows of %ld samples)\n", t_ss, start, avg.samples(), ss.window));
     const long n_used = avg.samples() - start;
-    m.add("samples", (long long)n_used).add("steady_state", st).add("bulk_margin", bulk_h).add("bulk_margin_requested", ro.bulk_margin)
-      .add("largest_disk_mass", m_largest);
+    m.add("samples", (long long)n_used).add("steady_state", st).add("bulk_margin", run.bulk_h).add("bulk_margin_requested", ro.bulk_margin)
+      .add("largest_disk_mass", run.m_largest);
     long block = 1;
     for (const std::string &name : avg.names()) {
       const Estimate e = avg.scalar(name, start);
@@ -427,13 +603,84 @@ PetscErrorCode Run()
     }
   }
   if (ro.summary[0]) PetscCall(js.write(ro.summary, PETSC_COMM_WORLD));
+
   PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s\n", js.str(0).c_str()));
-  PetscCheck(diverged_at < 0, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED,
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode Run()
+{
+  PetscFunctionBeginUser;
+  PetscMPIInt size;
+  PetscCallMPI(MPI_Comm_size(PETSC_COMM_WORLD, &size));
+  // 1. Options.
+  SceneParams sp;
+  RunOptions ro;
+  Simulation sim;
+  PetscCall(SceneParamsFromCommandLine(&sp));
+  PetscCall(SolverOptionsFromCommandLine(&sim.solver));
+  PetscCall(ReadRunOptions(&ro, &sim));
+  DecomposeOptions dopt;
+  PetscCall(DecomposeOptionsFromCommandLine(&dopt));
+  // Output paths are checked before anything is built: a missing or unwritable folder
+  // fails now, not after the run.
+  const std::string out_base = ro.output;
+  PetscCall(CheckOutputPaths({{"-cd_output", out_base.empty() ? "" : out_base + ".h5"}, {"-cd_output", out_base.empty() ? "" : out_base + ".xdmf"},
+                              {"-cd_csv", ro.csv}, {"-cd_summary", ro.summary}, {"-cd_export", ro.export_file}},
+                             PETSC_COMM_WORLD));
+  if (!ro.quiet) {
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim (git %s) on %d rank(s); options in effect:\n", git_revision(), size));
+    PetscCall(SceneParamsView(sp));
+    PetscCall(SolverOptionsView(sim.solver));
+    if (size > 1) PetscCall(DecomposeOptionsView(dopt));
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  steps %" PetscInt_FMT " output '%s' every %" PetscInt_FMT " summary '%s' csv '%s' measure_every %" PetscInt_FMT " from_scratch %d\n",
+                          ro.steps, ro.output, ro.output_every, ro.summary, ro.csv, ro.measure_every, (int)ro.from_scratch));
+  }
+  // Every option is read by now: report the -cd_ options nothing read (misspellings)
+  // before the scene is built.
+  PetscCall(OptionsReportUnused(PETSC_COMM_WORLD, "nscd-sim", nullptr));
+  // 2. Scene.
+  RunState run(sim, ro);
+  run.size = size;
+  WallRamp ramp;
+  std::unique_ptr<Distributed> dist;
+  PetscCall(SetUpScene(sp, dopt, run, &ramp, &dist));
+
+  // 3. Step; every step goes to the recorders.
+  std::vector<std::unique_ptr<Recorder>> recorders;
+  const MeasureRecorder *measure = nullptr;
+  PetscCall(RecordersSetFromOptions(ro, size > 1 ? dopt.type : "none", &recorders, &measure));
+  run.t_run_start = sim.scene.time;
+  const double t_run = MPI_Wtime();
+  for (PetscInt k = 0; k < ro.steps; ++k) {
+    run.k = k;
+    run.m = StepMeasures();
+    if (ro.from_scratch) sim.clear_impulses();
+    if (ro.velocity_ramp > 0) ramp.apply(sim.scene, sim.scene.time + sim.scene.dt);  // the speed at the end of the step
+    PetscCall(sim.step());
+    if (sim.last.solve.status != SolveStatus::Converged) ++run.not_converged;
+    for (const auto &r : recorders) PetscCall(r->solved(run));
+    if (sim.last.solve.status == SolveStatus::Diverged) {
+      // The scene was left at the start of the step (Simulation::hold_on_divergence): stop
+      // here, write the summary, exit non-zero.
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: the solve of step %" PetscInt_FMT " diverged (error %g after %" PetscInt_FMT " sweeps): the run stops there\n",
+                            sim.scene.step + 1, sim.last.solve.error, sim.last.solve.sweeps));
+      run.diverged_at = sim.scene.step + 1;
+      break;
+    }
+    for (const auto &r : recorders) PetscCall(r->step(run));
+  }
+  run.time_total = MPI_Wtime() - t_run;
+  for (const auto &r : recorders) PetscCall(r->finish(run));
+
+  // 4. Summary.
+  PetscCall(Summary(run, dopt, *measure));
+  PetscCheck(run.diverged_at < 0, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED,
              "the solve of step %" PetscInt_FMT " diverged (error %g after %" PetscInt_FMT " sweeps); the run stopped there, %" PetscInt_FMT " steps done",
-             diverged_at, sim.last.solve.error, sim.last.solve.sweeps, sim.steps_done - 1);
+             run.diverged_at, sim.last.solve.error, sim.last.solve.sweeps, sim.steps_done - 1);
   if (ro.error_if_not_converged)
-    PetscCheck(not_converged == 0, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED, "%" PetscInt_FMT " of %" PetscInt_FMT " solves did not converge (%" PetscInt_FMT " diverged)",
-               not_converged, sim.steps_done, sim.n_diverged);
+    PetscCheck(run.not_converged == 0, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED, "%" PetscInt_FMT " of %" PetscInt_FMT " solves did not converge (%" PetscInt_FMT " diverged)",
+               run.not_converged, sim.steps_done, sim.n_diverged);
   PetscFunctionReturn(0);
 }
 
