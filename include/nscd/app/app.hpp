@@ -1,5 +1,6 @@
-// The common frame of the apps: PETSc initialisation, and errors reported as one line
-// "<app>: error: <message>" with a non-zero exit instead of a PETSc trace.
+// Part app: the common frame of the apps (apps/*.cpp): PETSc initialisation, and errors
+// reported as one line "<app>: error: <message>" with a non-zero exit instead of a PETSc
+// trace. Thesis: none (infrastructure around the method).
 #pragma once
 #include <petscsys.h>
 

@@ -1,10 +1,11 @@
-// Allocation of the sweep's large arrays on transparent huge pages.
+// Part base: allocation of the sweep's large arrays on transparent huge pages. Thesis:
+// none of its own; it serves the iteration of 4.2.4 (the contact rows and bodies it reads).
 //
 // A contact update reads one ContactRow and two BodyRows at scattered addresses: at 10^6
 // disks the 128 MB of rows and 64 MB of bodies span 48 000 4-KiB pages, far more than the
 // TLB holds, so a sweep also pays a page walk per few rows, and how much depends on where
-// the kernel happened to place each rank's pages (one rank of two 10-15% slower than the
-// other in the efficiency benchmark, docs/performance.md). Arrays of 2 MiB and more are
+// the kernel happened to place each rank's pages (measured: docs/performance.md, the
+// paragraph "Huge pages"). Arrays of 2 MiB and more are
 // therefore 2-MiB aligned and marked MADV_HUGEPAGE, which the kernel honours in its default
 // transparent-huge-page mode ("madvise"); elsewhere the call is a harmless no-op. Smaller
 // arrays use the ordinary aligned operator new.

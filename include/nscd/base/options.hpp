@@ -1,5 +1,6 @@
-// Option readers that check what PETSc 3.18 leaves unchecked, and the report of unused
-// options (PETSc's -options_left, for the -cd_ options only).
+// Part base: option readers that check what PETSc 3.18 leaves unchecked, and the report of
+// unused options (PETSc's -options_left, for the -cd_ options only). Thesis: none (every
+// parameter of the method is a -cd_ option read through these).
 //
 // PETSc 3.18 reads an integer option with strtol and casts the long to the 32-bit PetscInt,
 // so -cd_n 4294967312 reads as 16; it reads "inf" and "nan" as reals. NscdOptionsInt and

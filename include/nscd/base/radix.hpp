@@ -1,8 +1,10 @@
-// LSD radix sort of (64-bit key, payload) records by key, stable, 11-bit digits; a digit
-// that is the same for every record costs one histogram pass and no scatter. The contact
-// keys (gid_i << 32 | gid_j, ids below 2^20..2^24) have 4-5 live digits, so sorting the
-// 10^6 impulses of a step costs 4-5 streaming passes instead of std::sort's n log n
-// compares (measured in docs/performance.md, "Time per stage").
+// Part base: LSD radix sort of (64-bit key, payload) records by key, for the warm start
+// (the impulses of the previous step as the first iterate of thesis 4.2.4, found by
+// contact key). Stable, 11-bit digits; a digit that is the same for every record costs
+// one histogram pass and no scatter. The contact keys (gid_i << 32 | gid_j, ids below
+// 2^20..2^24) have 4-5 live digits, so sorting the 10^6 impulses of a step costs 4-5
+// streaming passes instead of std::sort's n log n compares (timings in
+// docs/performance.md, "What did not scale").
 #pragma once
 #include <algorithm>
 #include <array>
@@ -22,8 +24,8 @@ void radix_sort_by_key(std::vector<Rec> &a, std::vector<Rec> &tmp)
     return;
   }
   tmp.resize(n);
-  // 11-bit digits: 2048 buckets keep the scatter's write streams in cache and TLB (16-bit
-  // digits measured slower at 10^6 records); all six histograms in one pass.
+  // 11-bit digits: 2048 buckets keep the scatter's write streams in cache and TLB (why not
+  // 16: docs/performance.md); all six histograms in one pass.
   constexpr int kBits = 11, kDigits = 6;
   constexpr std::uint64_t kMask = (1u << kBits) - 1;
   std::vector<std::array<std::uint32_t, 1u << kBits>> hist(kDigits);

@@ -1,4 +1,8 @@
-// The distributed step of thesis 9.4.1 (DESIGN.md sections 2 and 4) expressed with PetscSF.
+// Part decompose: the distributed step of thesis 9.4.1 (DESIGN.md sections 2 and 4)
+// expressed with PetscSF: ghosts within the boundary width of Eq. 9.3-9.4, contact
+// ownership, the ghost update after every sweep, migration, and the load balancing of
+// 9.4.3 (Eq. 9.5-9.7). Implemented in src/decompose/, one file per responsibility
+// (src/decompose/distributed_impl.hpp lists them).
 //
 //  * Particles: every rank keeps its native particles [0, n_native) and appends ghosts
 //    (foreign copies) of the particles owned elsewhere that it needs: for the geometric

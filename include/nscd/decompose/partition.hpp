@@ -1,4 +1,6 @@
-// Domain decomposition: who owns each particle and each contact (DESIGN.md sections 3-4).
+// Part decompose: who owns each particle and each contact (DESIGN.md sections 3-4); the
+// hierarchical ORB of thesis 9.4.2 (Fig. 9.5) with the load balancing of 9.4.3 (Eq.
+// 9.5-9.7), and graph partitions of the contacts (not in the thesis).
 //
 // Pure, serial algorithms (the MPI driver that moves particles comes elsewhere):
 //  * OrbTree: the thesis's hierarchical orthogonal recursive bisection for any Np

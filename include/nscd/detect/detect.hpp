@@ -1,5 +1,5 @@
-// Contact detection by the cell method (thesis 9.4.2): O(N), cell size at least the
-// interaction range 2 r_max + range (9.3), periodic images in x, and the walls.
+// Part detect: contact detection by the cell method (thesis 9.4.2): O(N), cell size at
+// least the interaction range 2 r_max + range (9.3), periodic images in x, and the walls.
 // A pair (or a particle and a wall) is a contact when its gap is below `range`
 // (2 v_max dt plus a small margin: the pair may close within the step). Contacts come
 // out in cell order (spatial locality for the sweep) with their persistent keys; the

@@ -1,6 +1,7 @@
-// Export of the NCP of one time step as an FCLIB local problem (fclib.hpp): the assembled
-// form of from_particles.hpp written to HDF5, so that a scene's step can be solved and
-// compared by nscd-solve and by other FCLIB codes.
+// Part io: export of the NCP of one time step as an FCLIB local problem (fclib.hpp): the
+// assembled form of from_particles.hpp written to HDF5, so that a scene's step can be
+// solved and compared by nscd-solve and by other FCLIB codes. Thesis: the contact problem
+// of one time step (4.2.3-4.2.4) written as u = W R + q.
 #pragma once
 #include "nscd/ncp/from_particles.hpp"
 

@@ -1,5 +1,7 @@
-// FCLIB local problems in HDF5 (tests/data/fclib/README.md): find r with u = W r + q,
-// r in K_mu, u + mu ||u_T|| e_N in K_mu*, r orthogonal to it.
+// Part io: FCLIB local problems in HDF5 (tests/data/fclib/README.md): find r with
+// u = W r + q, r in K_mu, u + mu ||u_T|| e_N in K_mu*, r orthogonal to it. Thesis: the
+// frictional contact problem of 4.2.3-4.2.4 in FCLIB's form (its 3D cone has no
+// counterpart in the thesis).
 //
 // Reader and writer use the plain HDF5 C API and run on one process (no MPI calls): the
 // assembled problem (assembled.hpp) reads on rank 0 and distributes. The matrix is kept

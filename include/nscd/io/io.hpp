@@ -1,4 +1,5 @@
-// Output and restart (DESIGN.md section 3, "io").
+// Part io: output and restart (DESIGN.md section 3, "io"). Thesis: none of its equations;
+// it records the state, the quantities of 5.4 and the time series that 5.5 averages.
 //
 // * SnapshotWriter: HDF5 snapshots of particles, contacts and walls plus an XDMF file
 //   that ParaView (Xdmf3 reader) opens. Owned data is gathered to rank 0 and written

@@ -1,4 +1,5 @@
-// Measurements of thesis 5.4 on a (distributed) scene and the impulses of one step:
+// Part measure: the measurements of thesis 5.4 on a (distributed) scene and the impulses
+// of one step:
 //   velocity profile in horizontal stripes (Eq. 5.1) from exact disk-stripe areas and first
 //   moments, per-particle stress (5.3 contact, 5.4 kinetic, 5.5 rotational), stripe stress
 //   profiles (5.2), the global stress of the sample, mu_eff from the stress (5.6) and from

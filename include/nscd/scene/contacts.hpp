@@ -1,4 +1,5 @@
-// The contact set of one time step: the rows of the distributed NCP.
+// Part scene: the contact set of one time step, the rows of the distributed NCP (the
+// contacts of thesis 4.2.2-4.2.4, owned and foreign as in 9.4.1).
 //
 // Two lists: particle-particle contacts and particle-wall contacts (a scene without walls
 // has an empty wall list, so the sweep runs no wall code). In each list the rows

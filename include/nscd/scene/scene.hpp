@@ -1,5 +1,5 @@
-// The model of thesis 4.2 and 5.1-5.3: rigid disks, axis-aligned walls with the
-// anisotropic mass of 5.1, a box that is periodic in x, a body force, and the
+// Part scene: the model of thesis 4.2 and 5.1-5.3: rigid disks, axis-aligned walls with
+// the anisotropic mass of 5.1, a box that is periodic in x, a body force, and the
 // materials (mu_P, mu_W, mu_r). Storage is struct-of-arrays (STYLE.md: waLBerla).
 //
 // Ownership (DESIGN.md section 4): particles [0, n_native) are owned by this rank,

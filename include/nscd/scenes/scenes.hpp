@@ -1,5 +1,6 @@
-// Scene registry (-cd_scene): the thesis's test systems, built in its units
-// (5.3: d = 1 for the largest disk, rho = 1, P = 0.25, diameters uniform in [0.8 d, d]).
+// Part scenes: the scene registry (-cd_scene), the thesis's test systems built in its
+// units (5.3: d = 1 for the largest disk, rho = 1, P = 0.25, diameters uniform in
+// [0.8 d, d]).
 //   chain    n equal disks between two plates, force F on the top plate (Fig. 9.9a)
 //   lattice  square lattice of equal disks, forces F push the outer disks inwards (Fig. 9.9c)
 //   packing  dense static polydisperse packing under confining pressure P (9.5.1)

@@ -1,5 +1,5 @@
-// One time step of contact dynamics as named, timed stages (DESIGN.md section 2; thesis
-// Fig. 4.4 and, in parallel, Fig. 9.4):
+// Part sim: one time step of contact dynamics as named, timed stages (DESIGN.md section 2;
+// thesis Fig. 4.4 and, in parallel, Fig. 9.4):
 //   detect -> assemble -> solve -> integrate (-> measure / output, in the app)
 // Each stage is a PetscLogEvent, so -log_view shows the thesis's Fig. 9.1 breakdown.
 #pragma once
@@ -32,7 +32,7 @@ struct StepRecord {
 
 class Simulation;
 
-// The distributed decomposition stage (thesis 9.4.1; include/nscd/distribute.hpp). With
+// The distributed decomposition stage (thesis 9.4.1; include/nscd/decompose/distribute.hpp). With
 // none (the default) the step is the single-rank one.
 class Decomposer {
 public:
