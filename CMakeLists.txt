@@ -33,7 +33,8 @@ find_package(GTest REQUIRED)
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)
 
-# The library: every source under src/ (one folder per part, see docs/architecture.md).
+# The library: every source under src/ (one folder per part, see docs/architecture.md; a
+# part's private headers sit beside its sources, e.g. src/decompose/distributed_impl.hpp).
 file(GLOB_RECURSE NSCD_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 add_library(nscd ${NSCD_SOURCES})
 target_include_directories(nscd PUBLIC ${PROJECT_SOURCE_DIR}/include ${METIS_INCLUDE_DIR})
