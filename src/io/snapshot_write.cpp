@@ -400,54 +400,45 @@ std::string SnapshotWriter::write_xdmf() const
                  indent, dims.c_str(), type, prec, h5.c_str(), path.c_str());
   };
   const char *I6 = "      ";
+  struct Attr { const char *name, *atype, *ds, *ntype; int prec; bool vec; };
+  // One Uniform grid of a snapshot: `cells` cells of `nodes` nodes each (connectivity in
+  // dataset conn), their XYZ points (`points` rows of dataset xyz), the attributes
+  // centred at `center`; every dataset under `group`.
+  auto grid = [&](const char *name, const char *topology, const std::string &cells, int nodes, const char *conn,
+                  const std::string &points, const char *xyz, const char *center, const std::string &group,
+                  const std::vector<Attr> &att) {
+    appendf(out, "    <Grid Name=\"%s\" GridType=\"Uniform\">\n"
+                    "     <Topology TopologyType=\"%s\" NumberOfElements=\"%s\" NodesPerElement=\"%d\">\n",
+                 name, topology, cells.c_str(), nodes);
+    item(I6, nodes == 1 ? cells : cells + " " + std::to_string(nodes), "Int", 4, group + conn);
+    appendf(out, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
+    item(I6, points + " 3", "Float", 8, group + xyz);
+    appendf(out, "     </Geometry>\n");
+    for (const Attr &a : att) {
+      appendf(out, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"%s\">\n", a.name, a.atype, center);
+      item(I6, a.vec ? cells + " 3" : cells, a.ntype, a.prec, group + a.ds);
+      appendf(out, "     </Attribute>\n");
+    }
+    appendf(out, "    </Grid>\n");
+  };
   for (const Entry &e : steps_) {
     const std::string n = std::to_string(e.n_particles), m = std::to_string(e.n_contacts),
                       m2 = std::to_string(2 * e.n_contacts);
     appendf(out, "   <Grid Name=\"step%lld\" GridType=\"Collection\" CollectionType=\"Spatial\">\n"
                     "    <Time Value=\"%.17g\"/>\n", (long long)e.step, e.time);
-    if (e.n_particles > 0) {
-      const std::string pg = e.group + "/particles/";
-      appendf(out, "    <Grid Name=\"particles\" GridType=\"Uniform\">\n"
-                      "     <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"%s\" NodesPerElement=\"1\">\n",
-                   n.c_str());
-      item(I6, n, "Int", 4, pg + "vertex");
-      appendf(out, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
-      item(I6, n + " 3", "Float", 8, pg + "x");
-      appendf(out, "     </Geometry>\n");
-      const struct { const char *name, *atype, *ds, *ntype; int prec; bool vec; } att[] = {
-          {"radius", "Scalar", "radius", "Float", 8, false},
-          {"velocity", "Vector", "v", "Float", 8, true},
-          {"omega", "Scalar", "omega", "Float", 8, false},
-          {"theta", "Scalar", "theta", "Float", 8, false},
-          {"id", "Scalar", "id", "Int", 8, false}};
-      for (const auto &a : att) {
-        appendf(out, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Node\">\n", a.name, a.atype);
-        item(I6, a.vec ? n + " 3" : n, a.ntype, a.prec, pg + a.ds);
-        appendf(out, "     </Attribute>\n");
-      }
-      appendf(out, "    </Grid>\n");
-    }
-    if (e.n_contacts > 0) {
-      const std::string cg = e.group + "/contacts/";
-      appendf(out, "    <Grid Name=\"contacts\" GridType=\"Uniform\">\n"
-                      "     <Topology TopologyType=\"Polyline\" NumberOfElements=\"%s\" NodesPerElement=\"2\">\n",
-                   m.c_str());
-      item(I6, m + " 2", "Int", 4, cg + "connectivity");
-      appendf(out, "     </Topology>\n     <Geometry GeometryType=\"XYZ\">\n");
-      item(I6, m2 + " 3", "Float", 8, cg + "points");
-      appendf(out, "     </Geometry>\n");
-      const struct { const char *name, *atype, *ds, *ntype; int prec; bool vec; } att[] = {
-          {"fn", "Scalar", "fn", "Float", 8, false},
-          {"force", "Vector", "force", "Float", 8, true},
-          {"gap", "Scalar", "gap", "Float", 8, false},
-          {"wall", "Scalar", "wall", "Int", 4, false}};
-      for (const auto &a : att) {
-        appendf(out, "     <Attribute Name=\"%s\" AttributeType=\"%s\" Center=\"Cell\">\n", a.name, a.atype);
-        item(I6, a.vec ? m + " 3" : m, a.ntype, a.prec, cg + a.ds);
-        appendf(out, "     </Attribute>\n");
-      }
-      appendf(out, "    </Grid>\n");
-    }
+    if (e.n_particles > 0)
+      grid("particles", "Polyvertex", n, 1, "vertex", n, "x", "Node", e.group + "/particles/",
+           {{"radius", "Scalar", "radius", "Float", 8, false},
+            {"velocity", "Vector", "v", "Float", 8, true},
+            {"omega", "Scalar", "omega", "Float", 8, false},
+            {"theta", "Scalar", "theta", "Float", 8, false},
+            {"id", "Scalar", "id", "Int", 8, false}});
+    if (e.n_contacts > 0)
+      grid("contacts", "Polyline", m, 2, "connectivity", m2, "points", "Cell", e.group + "/contacts/",
+           {{"fn", "Scalar", "fn", "Float", 8, false},
+            {"force", "Vector", "force", "Float", 8, true},
+            {"gap", "Scalar", "gap", "Float", 8, false},
+            {"wall", "Scalar", "wall", "Int", 4, false}});
     appendf(out, "   </Grid>\n");
   }
   appendf(out, "  </Grid>\n </Domain>\n</Xdmf>\n");
