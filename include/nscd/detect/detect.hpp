@@ -1,5 +1,5 @@
-// Contact detection by the cell method (thesis 9.4.2): O(N), cell size at least the
-// interaction range 2 r_max + range (9.3), periodic images in x, and the walls.
+// Part detect: contact detection by the cell method (thesis 9.4.2): O(N), cell size at
+// least the interaction range 2 r_max + range (9.3), periodic images in x, and the walls.
 // A pair (or a particle and a wall) is a contact when its gap is below `range`
 // (2 v_max dt plus a small margin: the pair may close within the step). Contacts come
 // out in cell order (spatial locality for the sweep) with their persistent keys; the
@@ -60,7 +60,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
                                DetectStats *st, DetectWorkspace *ws = nullptr);
 
 // Detection with the ownership of every row decided as it is found (the distributed step,
-// distribute.cpp): on return the pair rows [0, n_owned) are this rank's in detection order
+// decompose/ownership.cpp): on return the pair rows [0, n_owned) are this rank's in detection order
 // and the rest, in detection order too, are foreign rows (a body native here, the row owned
 // by own.foreign_owner[k - n_owned]); rows of two ghosts not owned here are dropped, and so
 // are the wall rows of ghosts. The same rows in the same order as detect_contacts followed by

@@ -1,4 +1,5 @@
-// Output and restart (DESIGN.md section 3, "io").
+// Part io: output and restart (DESIGN.md section 3, "io"). Thesis: none of its equations;
+// it records the state, the quantities of 5.4 and the time series that 5.5 averages.
 //
 // * SnapshotWriter: HDF5 snapshots of particles, contacts and walls plus an XDMF file
 //   that ParaView (Xdmf3 reader) opens. Owned data is gathered to rank 0 and written
@@ -70,7 +71,7 @@ struct RestartState {
   ImpulseMemory memory_in;
 };
 
-struct RestartGathered;  // snapshot.cpp
+struct RestartGathered;  // src/io/snapshot_hdf5.hpp
 
 class SnapshotWriter {
 public:
@@ -175,7 +176,7 @@ PetscErrorCode BcastString(MPI_Comm comm, std::string *s);
 // and fails on every rank together with one message naming the first bad one.
 PetscErrorCode CheckOutputPaths(const std::vector<std::pair<std::string, std::string>> &paths, MPI_Comm comm);
 
-// HDF5 (snapshot.cpp): turns off HDF5's automatic printing of its error stack (the apps
+// HDF5 (snapshot_hdf5.cpp): turns off HDF5's automatic printing of its error stack (the apps
 // report one line instead; RunApp calls it), and the text of the innermost error of the
 // current HDF5 error stack ("" when it is empty).
 void hdf5_errors_quiet();
