@@ -19,7 +19,7 @@ for f in $D/*.hdf5; do for pair in "${PAIRS[@]}"; do for np in 1 2; do
   n=$((n+1)); [ "$a" == "$b" ] || { d=$((d+1)); echo "DIFF $(basename $f) [$sa] vs [$sb] np$np: [$a] vs [$b]"; }
 done; done; done
 echo "nscd-solve: $n runs, $d differ"
-for cfg in "1|-cd_scene shear -cd_n 511 -cd_steps 2000" "2|-cd_scene shear -cd_n 511 -cd_steps 300 -cd_lb_threshold -1" "3|-cd_scene packing -cd_n 400 -cd_steps 20 -cd_partition_type metis" "2|-cd_scene chain -cd_n 64 -cd_steps 5 -cd_solver_type jacobi -cd_lb_by_contacts" "2|-cd_scene lattice -cd_n 400 -cd_steps 3 -cd_solver_type colored -cd_lb_threshold -1" "2|-cd_scene gas -cd_n 800 -cd_steps 30 -cd_solver_type mixed -cd_parallel_fraction 0.2 -cd_lb_threshold -1" "2|-cd_scene piston -cd_n 300 -cd_steps 10 -cd_solver_type apgd -cd_lb_threshold -1"; do
+for cfg in "1|-cd_scene shear -cd_n 511 -cd_steps 2000" "2|-cd_scene shear -cd_n 511 -cd_steps 300 -cd_lb_threshold -1" "3|-cd_scene packing -cd_n 400 -cd_steps 20 -cd_partition_type metis" "2|-cd_scene chain -cd_n 64 -cd_steps 5 -cd_solver_type jacobi -cd_lb_by_contacts" "2|-cd_scene lattice -cd_n 400 -cd_steps 3 -cd_solver_type colored -cd_lb_threshold -1" "2|-cd_scene gas -cd_n 800 -cd_steps 30 -cd_solver_type mixed -cd_parallel_fraction 0.2 -cd_lb_threshold -1" "2|-cd_scene piston -cd_n 300 -cd_steps 10 -cd_solver_type apgd -cd_lb_threshold -1" "2|-cd_scene packing -cd_n 300 -cd_steps 10 -cd_mu_roll 0.05 -cd_lb_threshold -1"; do
   np=${cfg%%|*}; args=${cfg#*|}; rm -f $T/A.* $T/B.*
   for X in A B; do dir=${!X}; mpiexec -n $np --oversubscribe $dir/nscd-sim $args -cd_quiet -cd_output $T/$X -cd_summary $T/$X.json > $T/$X.log 2>&1 || echo "run failed: $X $args"; done
   r=$(/usr/bin/python3 - $T/A.h5 $T/B.h5 $T/A.json $T/B.json <<'PY'

@@ -1,9 +1,9 @@
 // The contact SF (thesis 9.4.1): roots are the owned particle-particle rows another rank
 // holds as foreign rows, leaves those foreign rows. After every sweep it broadcasts the
 // owners' impulses and applies each foreign row's change to the local bodies, step (a) of
-// the ghost update (distribute.hpp); also the relaxation of the cross-rank rows
-// (-cd_boundary_omega, docs/architecture.md) and the Exchanger that runs both after every
-// sweep.
+// the ghost update (distribute.hpp); also the rows the sweep types relax (-cd_boundary_omega,
+// docs/architecture.md: the exchanger names them, the solver relaxes them) and the
+// Exchanger that runs the update after every sweep.
 #include "distributed_impl.hpp"
 #include "nscd/ncp/kernels.hpp"
 
@@ -108,10 +108,7 @@ PetscErrorCode Distributed::Impl::bcast_contacts(ContactList &pp, BodyRow *body,
       const double tr = cbuf_leaf[cu * t + 2];
       if (apply) {
         const double d = tr - pp.tr[nown + t];
-        if (d != 0) {
-          body[row.j].w += body[row.j].inv_I * d;
-          body[row.i].w -= body[row.i].inv_I * d;
-        }
+        if (d != 0) roll_apply(body[row.i], body[row.j], d);
       }
       pp.tr[nown + t] = tr;
     }
@@ -119,35 +116,24 @@ PetscErrorCode Distributed::Impl::bcast_contacts(ContactList &pp, BodyRow *body,
   PetscFunctionReturn(0);
 }
 
-// Relaxation of the cross-rank rows after a sweep: cbuf_root still holds their values
-// at the start of the sweep (the last broadcast).
-void Distributed::Impl::relax_boundary(ContactList &pp, BodyRow *body, double omega)
+// The rows the sweep types relax (-cd_boundary_omega): the contact SF's roots, whose
+// values at the last broadcast cbuf_root still holds.
+Exchanger::BoundaryRows Distributed::boundary_rows() const
 {
-  const bool roll = cu == 3;
-  for (size_t m = 0; m < croot.size(); ++m) {
-    ContactRow &row = pp.row[croot[m]];
-    const double rn0 = cbuf_root[cu * m], rt0 = cbuf_root[cu * m + 1];
-    const double rn = rn0 + omega * (row.rn - rn0), rt = rt0 + omega * (row.rt - rt0);
-    pp_apply(row, body[row.i], body[row.j], rn - row.rn, rt - row.rt);
-    row.rn = rn;
-    row.rt = rt;
-    if (roll) {
-      const double t0 = cbuf_root[cu * m + 2], t = t0 + omega * (pp.tr[croot[m]] - t0), d = t - pp.tr[croot[m]];
-      body[row.j].w += body[row.j].inv_I * d;
-      body[row.i].w -= body[row.i].inv_I * d;
-      pp.tr[croot[m]] = t;
-    }
-  }
+  BoundaryRows b;
+  b.rows = impl_->croot.data();
+  b.old = impl_->cbuf_root.data();
+  b.n = impl_->croot.size();
+  b.stride = impl_->cu;
+  return b;
 }
 
 // The Exchanger: the ghost update after every sweep, (a) then (b). flatten: the kernels
 // above are inlined here, as they were before the split, so that their multiply-adds are
 // vectorised and fused the same way and the iterates stay bit for bit the same.
-__attribute__((flatten)) PetscErrorCode Distributed::exchange(NcpProblem &P, double boundary_omega)
+__attribute__((flatten)) PetscErrorCode Distributed::exchange(NcpProblem &P)
 {
   PetscFunctionBeginUser;
-  // The relaxation factor is the sweep solver's (Exchanger::exchange); 1: refresh only.
-  if (boundary_omega != 1.0) impl_->relax_boundary(P.c->pp, P.body.data(), boundary_omega);
   PetscCall(impl_->bcast_contacts(P.c->pp, P.body.data(), true));
   PetscCall(impl_->bcast_ghosts(P));
   PetscFunctionReturn(0);

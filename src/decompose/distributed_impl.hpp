@@ -50,9 +50,9 @@ inline void unpack(const PRec &r, Particles &p, PetscInt k)
   for (int f = 0; f < kParticleFieldCount; ++f) (p.*kParticleFields[f].member)[k] = r.v[f];
 }
 
-struct MemRec {
+struct MemRec {  // one warm-start memory entry (kMemoryFields, detect.hpp)
   std::uint64_t key;
-  double rn, rt, tr;
+  double v[kMemoryFieldCount];
 };
 
 // One record of the cell directory (graph partitions).
@@ -188,7 +188,6 @@ struct Distributed::Impl {
   // relaxation of the cross-rank rows.
   PetscErrorCode build_contact_sf(Simulation &sim);
   PetscErrorCode bcast_contacts(ContactList &pp, BodyRow *body, bool apply);
-  void relax_boundary(ContactList &pp, BodyRow *body, double omega);
 
   // migration.cpp
   PetscErrorCode migrate(Simulation &sim, const std::vector<int> &dest, PetscInt *moved);

@@ -44,7 +44,12 @@ PetscErrorCode Distributed::Impl::migrate(Simulation &sim, const std::vector<int
     const std::int32_t a = (std::int32_t)(std::uint32_t)(mem.key[e] >> 32);
     const std::int32_t b = (std::int32_t)(std::uint32_t)(mem.key[e] & 0xffffffffu);
     const int da = dest_of(a), db = dest_of(b);
-    const MemRec m{mem.key[e], mem.rn[e], mem.rt[e], e < mem.tr.size() ? mem.tr[e] : 0.0};
+    MemRec m;
+    m.key = mem.key[e];
+    for (int f = 0; f < kMemoryFieldCount; ++f) {
+      const std::vector<double> &v = mem.*kMemoryFields[f].mem;
+      m.v[f] = e < v.size() ? v[e] : 0.0;
+    }
     if (da >= 0) msend[da].push_back(m);
     if (db >= 0 && db != da) msend[db].push_back(m);
   }
@@ -67,29 +72,26 @@ PetscErrorCode Distributed::Impl::migrate(Simulation &sim, const std::vector<int
     // a unique). The impulses are not reordered at all: only the positions change.
     std::stable_sort(mrecv.begin(), mrecv.end(), [](const MemRec &a, const MemRec &b) { return a.key < b.key; });
     const size_t n0 = mem.key.size();
-    if (mem.tr.size() < n0) mem.tr.resize(n0, 0.0);
-    std::vector<std::uint64_t> key;
-    std::vector<double> rn, rt, tr;
-    key.reserve(n0 + mrecv.size());
-    rn.reserve(n0 + mrecv.size());
-    rt.reserve(n0 + mrecv.size());
-    tr.reserve(n0 + mrecv.size());
+    for (const MemoryField &f : kMemoryFields)
+      if ((mem.*f.mem).size() < n0) (mem.*f.mem).resize(n0, 0.0);
+    ImpulseMemory out;
+    out.key.reserve(n0 + mrecv.size());
+    for (const MemoryField &f : kMemoryFields) (out.*f.mem).reserve(n0 + mrecv.size());
     size_t a = 0, b = 0;
     while (a < n0 || b < mrecv.size()) {
-      std::uint64_t k;
-      double vn, vt, vr;
-      if (b == mrecv.size() || (a < n0 && mem.key[a] <= mrecv[b].key)) {
-        k = mem.key[a]; vn = mem.rn[a]; vt = mem.rt[a]; vr = mem.tr[a]; ++a;
-      } else {
-        k = mrecv[b].key; vn = mrecv[b].rn; vt = mrecv[b].rt; vr = mrecv[b].tr; ++b;
+      const bool mine = b == mrecv.size() || (a < n0 && mem.key[a] <= mrecv[b].key);
+      const std::uint64_t k = mine ? mem.key[a] : mrecv[b].key;
+      if (!out.key.empty() && out.key.back() == k) {  // the first of equal keys stays
+        ++(mine ? a : b);
+        continue;
       }
-      if (!key.empty() && key.back() == k) continue;  // the first of equal keys stays
-      key.push_back(k); rn.push_back(vn); rt.push_back(vt); tr.push_back(vr);
+      out.key.push_back(k);
+      for (int f = 0; f < kMemoryFieldCount; ++f)
+        (out.*kMemoryFields[f].mem).push_back(mine ? (mem.*kMemoryFields[f].mem)[a] : mrecv[b].v[f]);
+      ++(mine ? a : b);
     }
-    mem.key.swap(key);
-    mem.rn.swap(rn);
-    mem.rt.swap(rt);
-    mem.tr.swap(tr);
+    mem.key.swap(out.key);
+    for (const MemoryField &f : kMemoryFields) (mem.*f.mem).swap(out.*f.mem);
   }
   PetscFunctionReturn(0);
 }

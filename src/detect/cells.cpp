@@ -312,11 +312,29 @@ void sort_particles_by_cell(Scene &s, double cell)
   std::copy(gtmp.begin(), gtmp.end(), p.gid.begin());
 }
 
+const MemoryField kMemoryFields[kMemoryFieldCount] = {
+  {"rn", &ImpulseMemory::rn, [](const ContactList &L, PetscInt k) { return L.row[k].rn; },
+   [](ContactList &L, PetscInt k, double v) { L.row[k].rn = v; }},
+  {"rt", &ImpulseMemory::rt, [](const ContactList &L, PetscInt k) { return L.row[k].rt; },
+   [](ContactList &L, PetscInt k, double v) { L.row[k].rt = v; }},
+  // the rolling torque impulse: pair rows with rolling friction on (L.tr allocated)
+  {"tr", &ImpulseMemory::tr, [](const ContactList &L, PetscInt k) { return L.tr.empty() ? 0.0 : L.tr[k]; },
+   [](ContactList &L, PetscInt k, double v) {
+     if (!L.tr.empty()) L.tr[k] = v;
+   }},
+};
+
+void ImpulseMemory::resize(size_t n)
+{
+  key.resize(n);
+  for (const MemoryField &f : kMemoryFields) (this->*f.mem).resize(n);
+}
+
 bool ImpulseMemory::store_from_recall(const Contacts &c, bool owned_only)
 {
   const size_t nrows = c.pp.row.size() + c.pw.row.size();
   if (!sorted_ || scratch_.size() != nrows) return false;
-  key.resize(nrows); rn.resize(nrows); rt.resize(nrows); tr.resize(nrows);
+  resize(nrows);
   size_t n = 0;
   for (const Rec &e : scratch_) {
     const bool pp = e.src >= 0;
@@ -327,12 +345,10 @@ bool ImpulseMemory::store_from_recall(const Contacts &c, bool owned_only)
     const ContactRow &r = L.row[k];
     if (r.rn == 0 && r.rt == 0) continue;
     key[n] = e.key;
-    rn[n] = r.rn;
-    rt[n] = r.rt;
-    tr[n] = pp && !L.tr.empty() ? L.tr[k] : 0.0;
+    for (const MemoryField &f : kMemoryFields) (this->*f.mem)[n] = f.get(L, k);
     ++n;
   }
-  key.resize(n); rn.resize(n); rt.resize(n); tr.resize(n);
+  resize(n);
   return true;
 }
 
@@ -354,15 +370,13 @@ void ImpulseMemory::store(const Contacts &c, bool owned_only)
   }
   radix_sort_by_key(tmp, scratch2_);
   const size_t n = tmp.size();
-  key.resize(n); rn.resize(n); rt.resize(n); tr.resize(n);
+  resize(n);
   for (size_t e = 0; e < n; ++e) {
     const bool pp = tmp[e].src >= 0;
     const ContactList &L = pp ? c.pp : c.pw;
     const PetscInt k = pp ? tmp[e].src : -tmp[e].src - 1;
     key[e] = tmp[e].key;
-    rn[e] = L.row[k].rn;
-    rt[e] = L.row[k].rt;
-    tr[e] = pp && !L.tr.empty() ? L.tr[k] : 0.0;
+    for (const MemoryField &f : kMemoryFields) (this->*f.mem)[e] = f.get(L, k);
   }
 }
 
@@ -386,14 +400,8 @@ void ImpulseMemory::recall(Contacts &c) const
     const bool pp = e.src >= 0;
     ContactList &L = pp ? c.pp : c.pw;
     const PetscInt k = pp ? e.src : -e.src - 1;
-    if (m < nm && key[m] == e.key) {
-      L.row[k].rn = rn[m];
-      L.row[k].rt = rt[m];
-      if (pp && !L.tr.empty()) L.tr[k] = tr[m];
-    } else {
-      L.row[k].rn = 0;
-      L.row[k].rt = 0;
-    }
+    const bool found = m < nm && key[m] == e.key;
+    for (const MemoryField &f : kMemoryFields) f.set(L, k, found ? (this->*f.mem)[m] : 0.0);
   }
 }
 

@@ -37,12 +37,13 @@ PetscErrorCode gather_restart(const RestartState &rs, PetscInt n_native, const s
   if (rs.memory) {
     const ImpulseMemory &m = *rs.memory;
     mk = m.key;
-    mr.resize(3 * m.key.size());
-    for (size_t e = 0; e < m.key.size(); ++e) {
-      mr[3 * e] = m.rn[e];
-      mr[3 * e + 1] = m.rt[e];
-      mr[3 * e + 2] = e < m.tr.size() ? m.tr[e] : 0.0;
-    }
+    constexpr int F = kMemoryFieldCount;
+    mr.resize(F * m.key.size());
+    for (size_t e = 0; e < m.key.size(); ++e)
+      for (int f = 0; f < F; ++f) {
+        const std::vector<double> &v = m.*kMemoryFields[f].mem;
+        mr[F * e + f] = e < v.size() ? v[e] : 0.0;
+      }
   }
   PetscCall(gatherv(mk, MPI_UINT64_T, comm, rank, &rg->mem_key));
   PetscCall(gatherv(mr, MPI_DOUBLE, comm, rank, &rg->mem_r));
@@ -58,7 +59,7 @@ void write_restart_group(hid_t g, const RestartGathered &rg)
   write_ds(rg_g, "order", H5T_NATIVE_INT64, rg.order.data(), rg.order.size());
   write_ds(rg_g, "rank_count", H5T_NATIVE_INT64, rg.rank_count.data(), rg.rank_count.size());
   write_ds(rg_g, "memory_key", H5T_NATIVE_UINT64, rg.mem_key.data(), rg.mem_key.size());
-  write_ds(rg_g, "memory_impulse", rg.mem_r, 3);
+  write_ds(rg_g, "memory_impulse", rg.mem_r, kMemoryFieldCount);
   write_ds(rg_g, "memory_count", H5T_NATIVE_INT64, rg.mem_count.data(), rg.mem_count.size());
   write_ds(rg_g, "decomposition", H5T_NATIVE_UCHAR, rg.blob.data(), rg.blob.size());
   write_ds(rg_g, "decomposition_count", H5T_NATIVE_INT64, rg.blob_count.data(), rg.blob_count.size());
@@ -99,7 +100,7 @@ bool read_restart_group(hid_t g, int size, const std::string &partition, const P
   std::vector<std::int64_t> bc = read_ds<std::int64_t>(rg, "decomposition_count", H5T_NATIVE_INT64, nr);
   const hsize_t nm = ds_rows(rg, "memory_key");
   x->key = read_ds<std::uint64_t>(rg, "memory_key", H5T_NATIVE_UINT64, nm);
-  x->mem = read_dsd(rg, "memory_impulse", nm, 3);
+  x->mem = read_dsd(rg, "memory_impulse", nm, kMemoryFieldCount);
   x->blob = read_ds<unsigned char>(rg, "decomposition", H5T_NATIVE_UCHAR, ds_rows(rg, "decomposition"));
   long long sn = 0, sm = 0, sb = 0;
   for (int q = 0; q < size; ++q) {
@@ -150,22 +151,17 @@ PetscErrorCode scatter_restart(const RestartRead &x, MPI_Comm comm, int rank, in
   PetscCall(scatter(nullptr, x.count[0], MPI_DOUBLE, 1, nullptr, &nrec));
   PetscCall(scatter(nullptr, x.count[1], MPI_UINT64_T, 1, nullptr, &nmem));
   PetscCall(scatter(nullptr, x.count[2], MPI_UNSIGNED_CHAR, 1, nullptr, &nblob));
-  std::vector<double> rec((size_t)nrec), mr(3 * (size_t)nmem);
+  std::vector<double> rec((size_t)nrec), mr(kMemoryFieldCount * (size_t)nmem);
   ImpulseMemory &mem = rs->memory_in;
   mem.key.resize((size_t)nmem);
   rs->decomposition.resize((size_t)nblob);
   PetscCall(scatter(x.rec.data(), x.count[0], MPI_DOUBLE, 1, rec.data(), &nrec));
   PetscCall(scatter(x.key.data(), x.count[1], MPI_UINT64_T, 1, mem.key.data(), &nmem));
-  PetscCall(scatter(x.mem.data(), x.count[1], MPI_DOUBLE, 3, mr.data(), &nmem));
+  PetscCall(scatter(x.mem.data(), x.count[1], MPI_DOUBLE, kMemoryFieldCount, mr.data(), &nmem));
   PetscCall(scatter(x.blob.data(), x.count[2], MPI_UNSIGNED_CHAR, 1, rs->decomposition.data(), &nblob));
-  mem.rn.resize(mem.key.size());
-  mem.rt.resize(mem.key.size());
-  mem.tr.resize(mem.key.size());
-  for (size_t e = 0; e < mem.key.size(); ++e) {
-    mem.rn[e] = mr[3 * e];
-    mem.rt[e] = mr[3 * e + 1];
-    mem.tr[e] = mr[3 * e + 2];
-  }
+  mem.resize(mem.key.size());
+  for (size_t e = 0; e < mem.key.size(); ++e)
+    for (int f = 0; f < kMemoryFieldCount; ++f) (mem.*kMemoryFields[f].mem)[e] = mr[kMemoryFieldCount * e + f];
   const PetscInt nl = (PetscInt)(rec.size() / P_N);
   p.clear();
   p.resize(nl);

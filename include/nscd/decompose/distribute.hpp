@@ -123,7 +123,8 @@ public:
   PetscErrorCode assembled(Simulation &sim) override;
   PetscErrorCode stepped(Simulation &sim) override;
   // Exchanger: the ghost update after every sweep.
-  PetscErrorCode exchange(NcpProblem &prob, double boundary_omega) override;
+  PetscErrorCode exchange(NcpProblem &prob) override;
+  BoundaryRows boundary_rows() const override;
   void neighbor_ranks(std::vector<int> *ranks) const override;
 
   const DecomposeStats &stats() const { return stats_; }

@@ -30,6 +30,7 @@ struct DetectStats {
 struct ImpulseMemory {
   std::vector<std::uint64_t> key;
   std::vector<double> rn, rt, tr;
+  void resize(size_t n);
   void store(const Contacts &c, bool owned_only = false);
   // Fills rn, rt (and tr) of every row whose key is known; others start at 0.
   void recall(Contacts &c) const;
@@ -43,6 +44,20 @@ private:
   mutable bool sorted_ = false;
   bool store_from_recall(const Contacts &c, bool owned_only);
 };
+
+// The per-contact values that travel with the warm-start memory, declared once (as
+// kParticleFields for the particles): the store and the recall of the memory and the
+// restart group's memory record (io/snapshot_restart.cpp, kMemoryFieldCount values per
+// contact, in this order) are generated from it. get reads row k of a list (0 when the
+// list does not carry the value), set writes it (nothing when it does not).
+struct MemoryField {
+  const char *name;
+  std::vector<double> ImpulseMemory::*mem;
+  double (*get)(const ContactList &L, PetscInt k);
+  void (*set)(ContactList &L, PetscInt k, double v);
+};
+constexpr int kMemoryFieldCount = 3;
+extern const MemoryField kMemoryFields[kMemoryFieldCount];
 
 // The cell lists of one detection, kept by their owner between steps (fresh pages every
 // step cost page faults). A Simulation owns one; a null workspace means a temporary one.

@@ -66,4 +66,25 @@ NSCD_HOT_INLINE void roll_apply(BodyRow &a, BodyRow &b, double d)
   a.w -= a.inv_I * d;
 }
 
+// Relaxation of the cross-rank rows after a sweep (-cd_boundary_omega): every row the
+// exchanger names goes back to R_old + omega (R_new - R_old), R_old its value at the last
+// exchange, and the bodies take the change.
+NSCD_HOT_INLINE void relax_boundary_rows(ContactList &pp, BodyRow *body, const Exchanger::BoundaryRows &b, double omega)
+{
+  const bool roll = b.stride == 3;
+  for (size_t m = 0; m < b.n; ++m) {
+    ContactRow &row = pp.row[b.rows[m]];
+    const double rn0 = b.old[b.stride * m], rt0 = b.old[b.stride * m + 1];
+    const double rn = rn0 + omega * (row.rn - rn0), rt = rt0 + omega * (row.rt - rt0);
+    pp_apply(row, body[row.i], body[row.j], rn - row.rn, rt - row.rt);
+    row.rn = rn;
+    row.rt = rt;
+    if (roll) {
+      const double t0 = b.old[b.stride * m + 2], t = t0 + omega * (pp.tr[b.rows[m]] - t0), d = t - pp.tr[b.rows[m]];
+      roll_apply(body[row.i], body[row.j], d);
+      pp.tr[b.rows[m]] = t;
+    }
+  }
+}
+
 } // namespace nscd

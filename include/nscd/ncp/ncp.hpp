@@ -91,8 +91,8 @@ struct SolverOptions {
   // sweep, R <- R_old + omega (R_new - R_old). 1 = thesis. Same fixed point; < 1 damps the
   // block-Jacobi overshoot that makes dense packings diverge or stall (docs/architecture.md,
   // Parallel design; docs/results.md). An option of the sweep types nlgs, jacobi and mixed,
-  // handed to Exchanger::exchange() after every sweep; 0 (assembled problems only):
-  // automatic, from omega and halved on growth.
+  // applied by them to Exchanger::boundary_rows() before every exchange; 0 (assembled
+  // problems only): automatic, from omega and halved on growth.
   double boundary_omega = 0.5;
   double parallel_fraction = 0.0;  // mixed update: share of contacts updated from old values
   MixedPhase mixed_phase = MixedPhase::Start;
@@ -128,16 +128,25 @@ struct SolveStats {
 
 class NcpProblem;
 
-// The MPI exchange of the hybrid sweep (thesis 9.4.1). One rank: none.
+// The MPI exchange of the hybrid sweep (thesis 9.4.1). One rank: none. It moves data
+// only: the solver applies its own relaxation to the rows the exchanger names.
 class Exchanger {
 public:
   virtual ~Exchanger() = default;
   // After a sweep: refresh foreign contacts' impulses, apply their velocity
   // contributions, refresh ghost bodies and walls.
-  // boundary_omega != 1: first relax the owned rows that other ranks hold as foreign rows,
-  // R <- R_old + omega (R_new - R_old) from their values at the last exchange (the
-  // sweep solvers' -cd_boundary_omega); the exchanger only moves data otherwise.
-  virtual PetscErrorCode exchange(NcpProblem &prob, double boundary_omega = 1.0) = 0;
+  virtual PetscErrorCode exchange(NcpProblem &prob) = 0;
+  // The owned particle-particle rows that other ranks hold as foreign rows (they are
+  // updated in parallel with those ranks' rows), and their values at the last exchange:
+  // row rows[k] of the pp list had (R_n, R_t[, torque]) = old[stride k ...]. Empty when
+  // there are none (one rank).
+  struct BoundaryRows {
+    const PetscInt *rows = nullptr;
+    const double *old = nullptr;
+    size_t n = 0;
+    int stride = 2;
+  };
+  virtual BoundaryRows boundary_rows() const { return BoundaryRows(); }
   // The ranks whose contacts are coupled to this rank's (they share a body): used by
   // the colored solver. Default: unknown (empty).
   virtual void neighbor_ranks(std::vector<int> *ranks) const { ranks->clear(); }

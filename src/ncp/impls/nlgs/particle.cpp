@@ -439,7 +439,10 @@ struct Sweeper {
       *t_sweep += MPI_Wtime() - t0;
       if (size > 1) {
         PetscCall(sync_walls(P));
-        if (P.exchanger) PetscCall(P.exchanger->exchange(P, o.boundary_omega));
+        if (P.exchanger) {
+          if (o.boundary_omega != 1.0) relax_boundary_rows(P.c->pp, P.body.data(), P.exchanger->boundary_rows(), o.boundary_omega);
+          PetscCall(P.exchanger->exchange(P));
+        }
       }
     }
     PetscFunctionReturn(0);
