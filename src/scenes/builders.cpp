@@ -1,6 +1,7 @@
 // Scene builders and the scene registry (scenes.hpp).
 #include "nscd/base/options.hpp"
 #include "nscd/scenes/scenes.hpp"
+#include "nscd/scenes/packing.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -90,7 +91,10 @@ PetscErrorCode BuildLattice(const SceneParams &sp, Scene *s)
 PetscErrorCode BuildPacking(const SceneParams &sp, Scene *s)
 {
   PetscFunctionBeginUser;
-  PetscCall(BuildCompressedPacking(sp, s, nullptr));
+  const std::string prep = PackingPrepResolved(sp);
+  PetscCheck(prep == "compress" || prep == "grow", PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_prep %s: compress, grow or auto", sp.packing_prep.c_str());
+  if (prep == "grow") PetscCall(BuildGrownPacking(sp, s, nullptr));
+  else PetscCall(BuildCompressedPacking(sp, s, nullptr));
   for (Wall &w : s->walls) w.mu = sp.mu_wall;
   s->mat.mu_p = sp.mu;
   PetscFunctionReturn(0);
@@ -153,7 +157,7 @@ PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt 
 {
   PetscFunctionBeginUser;
   const double area = kMeanDiskArea * sp.n / 0.82;
-  const double Lx = std::sqrt(area * sp.aspect);
+  const double Lx = sp.lx > 0 ? sp.lx : std::sqrt(area * sp.aspect);
   PetscCheck(Lx >= 4.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
              "A packing of %" PetscInt_FMT " disks with aspect %g is narrower than 4 diameters: use more disks or a larger -cd_aspect", sp.n, sp.aspect);
   place_loose(sp, Lx, 0.0, false, s);
@@ -346,6 +350,7 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   PetscInt seed = (PetscInt)sp->seed;
   PetscFunctionBeginUser;
   PetscCall(SceneRegisterAll());
+  PetscCall(PackingPresetFromCommandLine(sp));  // a preset sets the defaults read below
   PetscCall(PetscStrncpy(name, sp->name.c_str(), sizeof(name)));
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Scene options", "Scene");
   PetscCall(PetscOptionsFList("-cd_scene", "Scene", "SceneBuild", SceneList, name, name, sizeof(name), &set));
@@ -379,8 +384,11 @@ PetscErrorCode SceneParamsFromCommandLine(SceneParams *sp)
   sp->shear_prep = prep;
   PetscCall(NscdOptionsReal("-cd_prep_gravity", "Gravity along -x of the thesis preparation's filling", "SceneBuild", sp->prep_gravity, &sp->prep_gravity, &set));
   PetscOptionsEnd();
+  PetscCheck(sp->preset.empty() || !std::strcmp(name, "packing"), PETSC_COMM_WORLD, PETSC_ERR_ARG_INCOMP,
+             "-cd_preset %s is a packing: it does not go with -cd_scene %s", sp->preset.c_str(), name);
   sp->name = name;
   sp->seed = (std::uint64_t)seed;
+  PetscCall(PackingOptionsFromCommandLine(sp));
   PetscFunctionReturn(0);
 }
 
@@ -392,6 +400,8 @@ PetscErrorCode SceneParamsView(const SceneParams &sp)
                         sp.name.c_str(), sp.n, sp.dt, sp.mu, sp.mu_wall, sp.mu_roll, sp.pressure, sp.velocity, sp.force, sp.aspect,
                         sp.dmin, sp.wall_mass, sp.mass_ratio, sp.heavy_fraction, (unsigned long long)sp.seed,
                         sp.name == "shear" ? " shear_prep " : "", sp.name == "shear" ? sp.shear_prep.c_str() : ""));
+  if (sp.name == "packing")
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  packing_prep %s%s%s lx %g\n", PackingPrepResolved(sp), sp.preset.empty() ? "" : " preset ", sp.preset.c_str(), sp.lx));
   PetscFunctionReturn(0);
 }
 

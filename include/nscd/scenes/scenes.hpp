@@ -52,6 +52,24 @@ struct SceneParams {
   bool mu_wall_set = false;
   bool wall_mass_set = false;
   bool velocity_set = false;  // -cd_velocity given: sets the horizontal walls' speeds on -cd_load
+  // Preparation of the packing scene (packing.hpp): "compress" (the compression by the top
+  // wall above), "grow" (affine compression with overlap projection, then a CD relaxation
+  // on the distributed engine) or "auto" (grow from kGrowAutoDisks disks on).
+  std::string packing_prep = "auto";
+  std::string preset;             // -cd_preset (packing.hpp), "" when none
+  double lx = 0;                  // width of packings (0: from -cd_aspect)
+  double grow_overlap = 1e-3;     // mean overlap while compressing (grow)
+  double grow_final_overlap = 1e-6; // mean overlap the geometry ends at (grow)
+  double grow_rate = 2e-3;        // largest relative compression per pass (grow)
+  double grow_momentum = 0.98;    // heavy-ball share of the last displacement (grow)
+  PetscInt grow_passes = 200000;  // cap on geometry passes (grow)
+  double packing_tol = 5e-5;      // natural-map tolerance of the relaxation (grow)
+  PetscInt packing_sweeps = 500;  // sweep cap per relaxation step (grow)
+  PetscInt packing_steps = 400;   // cap on relaxation steps (grow)
+  double packing_wall_tol = 1e-2; // |F_bottom / (P Lx) - 1| that ends the relaxation (grow)
+  double packing_load = 100;      // load factor of the relaxation's settling stage (grow)
+  std::string packing_save;       // write the prepared packing to this .h5 (grow)
+  PetscBool prep_quiet = PETSC_FALSE; // -cd_quiet: no progress lines
 };
 
 typedef PetscErrorCode (*SceneBuilder)(const SceneParams &, Scene *);

@@ -1,0 +1,75 @@
+// Fast dense packings (issue 12, part 1): the `packing` scene's preparation "grow" and
+// the thesis's benchmark geometries of 9.5.1 as named presets.
+//
+// Preparation "grow" (BuildGrownPacking), two phases:
+//  1. Geometry (every rank computes the same, O(n) per pass): random sequential addition
+//     of the n disks (diameters uniform in [dmin, 1]) at solid fraction 0.3 between a
+//     bottom wall y = 0 and a top wall, periodic in x. Then passes of: a heavy-ball step
+//     (each disk keeps -cd_grow_momentum of its last displacement), one Gauss-Seidel
+//     projection over the overlapping pairs (each pushed apart by its overlap, the walls
+//     push the disks back in), and a compression along y slab by slab (slabs of ~5 d):
+//     each slab's strain follows its own mean overlap towards a target tau (full rate
+//     -cd_grow_rate while it is far below), so every slab jams at the same overlap and
+//     no compaction front has to cross the sample (one affine factor for the whole box
+//     leaves the bottom unjammed). tau starts at -cd_grow_overlap and is divided by 4 each
+//     time the box height has settled, down to -cd_grow_final_overlap: the packing ends
+//     just jammed, every contact of its network closed by a tiny overlap. Frictionless,
+//     like the thesis's preparation (5.2).
+//  2. CD relaxation on the distributed engine (PETSC_COMM_WORLD, ORB without time-based
+//     load balancing), mu_P and mu_W of the scene, the top wall free: quasi-static steps
+//     (velocities set to zero after each) warm-started from the previous one, first under
+//     -cd_packing_load times P Lx with loose solves (a quasi-static step moves a disk by
+//     ~dt^2 F / M: the network closes in few steps; a rigid packing's equilibrium scales
+//     with its load), then the load brought down to P Lx by factors of ~3 with solves to
+//     -cd_packing_tol, the impulses scaled with it. Ends when the solve has converged,
+//     the overlaps are below 1e-3 d and both walls carry P Lx within -cd_packing_wall_tol
+//     for 2 steps; at most -cd_packing_steps steps. The whole scene is then gathered on
+//     every rank, at rest, at time 0; -cd_packing_save writes it first (with the impulses).
+// The geometry does not depend on the rank count; the relaxation does (the block-Jacobi
+// coupling across ranks), so the relaxed positions differ between rank counts by about
+// the solver's tolerance.
+//
+// Presets (-cd_preset): the dense static packings of thesis 9.5.1 / Fig. 9.7, periodic in
+// x with walls at the bottom and the top (Fig. 5.1): fig97_small 500 disks Lx = 20,
+// fig97_medium 8000 disks Lx = 20, fig97_large 10^6 disks Lx = 100. Ly follows from the
+// packing (the thesis gives 20, 320 and 10000; with diameters in [0.8, 1] and solid
+// fraction ~0.82, 10^6 disks over Lx = 100 stand ~7800 high, see docs/performance.md).
+#pragma once
+#include "nscd/scenes/scenes.hpp"
+
+namespace nscd {
+
+// The preparation in effect for sp ("compress" or "grow"; "auto": grow from
+// kGrowAutoDisks disks on).
+constexpr PetscInt kGrowAutoDisks = 4096;
+const char *PackingPrepResolved(const SceneParams &sp);
+
+// Reads -cd_preset and applies it to sp (scene, disks, Lx, preparation); called by
+// SceneParamsFromCommandLine before the scene options, so explicit options override it.
+PetscErrorCode PackingPresetFromCommandLine(SceneParams *sp);
+// Reads the -cd_packing_* and -cd_grow_* options (after the scene options).
+PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp);
+// Applies a named preset to sp; an unknown name is an error listing the known ones.
+PetscErrorCode PackingPresetApply(const std::string &name, SceneParams *sp);
+
+// What the preparation measured (also printed unless quiet).
+struct GrowStats {
+  PetscInt passes = 0;          // geometry passes
+  double phi_geometry = 0;      // solid fraction after phase 1
+  double t_geometry = 0;        // seconds
+  PetscInt relax_steps = 0;     // CD steps of phase 2
+  PetscInt relax_sweeps = 0;    // their sweeps
+  double t_relax = 0;           // seconds
+  double error = 0;             // natural-map error of the last step
+  double max_overlap = 0;       // after the last step
+  double wall_ratio_bottom = 0; // force on the bottom wall / (P Lx)
+  double wall_ratio_top = 0;    // contact force on the top wall / (P Lx)
+  bool converged = false;       // the stopping criterion was met (else: the step cap)
+};
+
+// The "grow" preparation (collective on PETSC_COMM_WORLD). Leaves the whole scene on every
+// rank at rest (velocities 0, time 0); stats may be null. With sp.prep_steps == 0 (restarts)
+// only the random placement is done.
+PetscErrorCode BuildGrownPacking(const SceneParams &sp, Scene *s, GrowStats *stats);
+
+} // namespace nscd

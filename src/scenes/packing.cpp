@@ -1,0 +1,745 @@
+// The "grow" preparation of dense packings and the Fig. 9.7 presets (packing.hpp).
+#include "nscd/scenes/packing.hpp"
+
+#include "nscd/base/options.hpp"
+#include "nscd/decompose/distribute.hpp"
+#include "nscd/io/io.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <random>
+#include <vector>
+
+namespace nscd {
+
+namespace {
+
+constexpr double kPhiStart = 0.3;   // solid fraction of the random sequential addition
+constexpr double kPhiJamGuess = 0.84; // for the time-left estimate only
+constexpr double kSkin = 0.1;       // neighbour-list skin (diameters)
+static double kPrintEvery = 3.0; // seconds between progress lines
+
+struct Preset {
+  const char *name;
+  PetscInt n;
+  double lx;
+  const char *what;
+};
+const Preset kPresets[] = {
+  {"fig97_small", 500, 20.0, "thesis 9.5.1 small system: 500 disks, Lx = 20 (Ly ~ 20)"},
+  {"fig97_medium", 8000, 20.0, "thesis 9.5.1 medium system: 8000 disks, Lx = 20 (Ly ~ 320)"},
+  {"fig97_large", 1000000, 100.0, "thesis 9.5.1 large system: 10^6 disks, Lx = 100 (Ly ~ 7800; the thesis says 10000)"},
+};
+
+// A progress line every kPrintEvery seconds (rank 0), unless quiet.
+class Progress {
+public:
+  explicit Progress(bool quiet) : quiet_(quiet), t0_(MPI_Wtime()), last_(t0_) {}
+  double elapsed() const { return MPI_Wtime() - t0_; }
+  // True when a line is due (the same answer on every rank: rank 0's clock decides).
+  bool due(MPI_Comm comm, bool force = false)
+  {
+    if (quiet_) return false;
+    int d = force || MPI_Wtime() - last_ >= kPrintEvery;
+    MPI_Bcast(&d, 1, MPI_INT, 0, comm);
+    if (d) last_ = MPI_Wtime();
+    return d;
+  }
+  bool quiet() const { return quiet_; }
+
+private:
+  bool quiet_;
+  double t0_, last_;
+};
+
+std::string fmt_time(double s)
+{
+  char b[32];
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s < 120) std::snprintf(b, sizeof b, "%.0f s", s);
+  else std::snprintf(b, sizeof b, "%.1f min", s / 60);
+  return b;
+}
+
+// ---------------------------------------------------------------------------------------
+// Phase 1: geometry.
+
+struct Geometry {
+  double Lx = 0, H = 0;
+  std::vector<double> x, y, r;
+  PetscInt size() const { return (PetscInt)x.size(); }
+  double area() const
+  {
+    double a = 0;
+    for (double q : r) a += M_PI * q * q;
+    return a;
+  }
+};
+
+inline double min_image(double dx, double L)
+{
+  if (dx > 0.5 * L) dx -= L;
+  else if (dx < -0.5 * L) dx += L;
+  return dx;
+}
+
+// Random sequential addition at solid fraction kPhiStart (cells of one largest diameter).
+PetscErrorCode random_placement(const SceneParams &sp, double Lx, Geometry *g)
+{
+  PetscFunctionBeginUser;
+  std::mt19937_64 rng(sp.seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  const PetscInt n = sp.n;
+  g->Lx = Lx;
+  g->r.resize(n);
+  for (PetscInt k = 0; k < n; ++k) g->r[k] = 0.5 * (sp.dmin + (1 - sp.dmin) * U(rng));
+  g->H = std::max(2.0, g->area() / (Lx * kPhiStart));
+  const double cs = 1.0;
+  const PetscInt nx = std::max<PetscInt>(1, (PetscInt)std::floor(Lx / cs)), ny = std::max<PetscInt>(1, (PetscInt)std::floor(g->H / cs));
+  const double csx = Lx / nx, csy = g->H / ny;
+  std::vector<PetscInt> head((size_t)nx * ny, -1), next(n, -1);
+  g->x.assign(n, 0);
+  g->y.assign(n, 0);
+  for (PetscInt k = 0; k < n; ++k) {
+    const double rk = g->r[k];
+    bool placed = false;
+    for (int attempt = 0; attempt < 100000 && !placed; ++attempt) {
+      const double px = Lx * U(rng), py = rk + (g->H - 2 * rk) * U(rng);
+      const PetscInt ix = std::min(nx - 1, (PetscInt)(px / csx)), iy = std::min(ny - 1, (PetscInt)(py / csy));
+      bool ok = true;
+      for (PetscInt dy = -1; dy <= 1 && ok; ++dy) {
+        const PetscInt jy = iy + dy;
+        if (jy < 0 || jy >= ny) continue;
+        for (PetscInt dx = -1; dx <= 1 && ok; ++dx) {
+          const PetscInt jx = ((ix + dx) % nx + nx) % nx;
+          for (PetscInt q = head[jy * nx + jx]; q >= 0; q = next[q]) {
+            const double ddx = min_image(g->x[q] - px, Lx), ddy = g->y[q] - py, s = g->r[q] + rk;
+            if (ddx * ddx + ddy * ddy < s * s) { ok = false; break; }
+          }
+        }
+      }
+      if (ok) {
+        g->x[k] = px;
+        g->y[k] = py;
+        const PetscInt c = iy * nx + ix;
+        next[k] = head[c];
+        head[c] = k;
+        placed = true;
+      }
+    }
+    PetscCheck(placed, PETSC_COMM_SELF, PETSC_ERR_PLIB, "random placement of disk %" PetscInt_FMT " failed", k);
+  }
+  PetscFunctionReturn(0);
+}
+
+// Verlet list of the pairs closer than r_i + r_j + skin, the disks renumbered in cell order
+// (rows of cells along x, bottom to top) for locality.
+struct PairList {
+  std::vector<int> a, b;
+  std::vector<double> x0, y0;  // positions at the build, y in the frame of H0
+  double H0 = 0;
+
+  void build(Geometry &g)
+  {
+    const PetscInt n = g.size();
+    const double cs = 1.0 + kSkin;  // >= 2 r_max + skin
+    const PetscInt nx = std::max<PetscInt>(3, (PetscInt)std::floor(g.Lx / cs)), ny = std::max<PetscInt>(1, (PetscInt)std::floor(g.H / cs));
+    const double csx = g.Lx / nx, csy = g.H / ny;
+    std::vector<PetscInt> cell(n), start((size_t)nx * ny + 1, 0), order(n);
+    for (PetscInt k = 0; k < n; ++k) {
+      double x = g.x[k];
+      x -= g.Lx * std::floor(x / g.Lx);
+      if (x >= g.Lx) x = 0;
+      g.x[k] = x;
+      const PetscInt ix = std::min(nx - 1, (PetscInt)(x / csx));
+      const PetscInt iy = std::min(ny - 1, std::max<PetscInt>(0, (PetscInt)(g.y[k] / csy)));
+      cell[k] = iy * nx + ix;
+      start[cell[k] + 1]++;
+    }
+    for (size_t c = 0; c + 1 < start.size(); ++c) start[c + 1] += start[c];
+    {
+      std::vector<PetscInt> fill(start.begin(), start.end() - 1);
+      for (PetscInt k = 0; k < n; ++k) order[fill[cell[k]]++] = k;
+    }
+    // Renumber: disk q of the new order is disk order[q] of the old.
+    std::vector<double> t(n);
+    for (std::vector<double> *v : {&g.x, &g.y, &g.r}) {
+      for (PetscInt q = 0; q < n; ++q) t[q] = (*v)[order[q]];
+      v->swap(t);
+    }
+    a.clear();
+    b.clear();
+    a.reserve((size_t)(3.5 * n));
+    b.reserve((size_t)(3.5 * n));
+    const PetscInt nb_dx[4] = {1, -1, 0, 1}, nb_dy[4] = {0, 1, 1, 1};
+    for (PetscInt iy = 0; iy < ny; ++iy)
+      for (PetscInt ix = 0; ix < nx; ++ix) {
+        const PetscInt c = iy * nx + ix;
+        for (PetscInt p = start[c]; p < start[c + 1]; ++p) {
+          const double xp = g.x[p], yp = g.y[p], rp = g.r[p];
+          for (PetscInt q = p + 1; q < start[c + 1]; ++q) {
+            const double dx = min_image(g.x[q] - xp, g.Lx), dy = g.y[q] - yp, s = rp + g.r[q] + kSkin;
+            if (dx * dx + dy * dy < s * s) { a.push_back((int)p); b.push_back((int)q); }
+          }
+          for (int m = 0; m < 4; ++m) {
+            const PetscInt jy = iy + nb_dy[m];
+            if (jy >= ny) continue;
+            const PetscInt jx = ((ix + nb_dx[m]) % nx + nx) % nx;
+            const PetscInt d = jy * nx + jx;
+            for (PetscInt q = start[d]; q < start[d + 1]; ++q) {
+              const double dx = min_image(g.x[q] - xp, g.Lx), dy = g.y[q] - yp, s = rp + g.r[q] + kSkin;
+              if (dx * dx + dy * dy < s * s) { a.push_back((int)p); b.push_back((int)q); }
+            }
+          }
+        }
+      }
+    x0 = g.x;
+    y0 = g.y;
+    H0 = g.H;
+  }
+
+  // True when some pair may have come within reach without being listed.
+  bool stale(const Geometry &g) const
+  {
+    const double f = H0 / g.H;
+    double m2 = 0;
+    for (PetscInt k = 0; k < g.size(); ++k) {
+      const double dx = min_image(g.x[k] - x0[k], g.Lx), dy = g.y[k] * f - y0[k];
+      m2 = std::max(m2, dx * dx + dy * dy);
+    }
+    return 2 * std::sqrt(m2) + std::abs(1 - g.H / H0) * (1.0 + kSkin) > kSkin;
+  }
+};
+
+struct PassResult {
+  double max_overlap = 0, sum_overlap = 0;
+  PetscInt overlapping = 0;
+};
+
+// One Gauss-Seidel projection: every overlapping pair pushed apart by its overlap (half
+// each), then the walls.
+PassResult project(Geometry &g, const PairList &pl, std::vector<double> &slab_sum, std::vector<double> &slab_cnt)
+{
+  PassResult res;
+  const PetscInt ns = (PetscInt)slab_sum.size();
+  const double inv_h = ns / g.H;
+  std::fill(slab_sum.begin(), slab_sum.end(), 0.0);
+  std::fill(slab_cnt.begin(), slab_cnt.end(), 0.0);
+  double *x = g.x.data(), *y = g.y.data();
+  const double *r = g.r.data();
+  const double L = g.Lx;
+  const size_t np = pl.a.size();
+  for (size_t p = 0; p < np; ++p) {
+    const int i = pl.a[p], j = pl.b[p];
+    const double dx = min_image(x[j] - x[i], L), dy = y[j] - y[i], s = r[i] + r[j];
+    const double d2 = dx * dx + dy * dy;
+    if (d2 >= s * s) continue;
+    const double d = std::sqrt(d2);
+    const double o = s - d;
+    if (d < 1e-12) { y[j] += o; continue; }
+    const double f = 0.5 * o / d;
+    x[i] -= f * dx;
+    y[i] -= f * dy;
+    x[j] += f * dx;
+    y[j] += f * dy;
+    res.max_overlap = std::max(res.max_overlap, o);
+    res.sum_overlap += o;
+    res.overlapping++;
+    const PetscInt sl = std::min(ns - 1, std::max<PetscInt>(0, (PetscInt)(0.5 * (y[i] + y[j]) * inv_h)));
+    slab_sum[sl] += o;
+    slab_cnt[sl] += 1;
+  }
+  for (PetscInt k = 0; k < g.size(); ++k) {
+    const double lo = r[k], hi = g.H - r[k];
+    if (y[k] < lo) { res.max_overlap = std::max(res.max_overlap, lo - y[k]); y[k] = lo; }
+    else if (y[k] > hi) { res.max_overlap = std::max(res.max_overlap, y[k] - hi); y[k] = hi; }
+  }
+  return res;
+}
+
+// Compression (e < 0) or expansion (e > 0) along y, slab by slab: the box [0, H] is cut
+// into ns equal slabs and slab s is strained by exp(e[s]); the map of y is continuous and
+// piecewise linear, applied to the disks' bottom points (y - r) so that the disks on the
+// bottom wall stay on it. A uniform e is an affine compression; per-slab strains let every
+// slab jam at the same overlap (a single affine factor leaves slack where the Gauss-Seidel
+// projection jams first: the bottom of the box).
+void strain_y(Geometry &g, const std::vector<double> &e)
+{
+  const PetscInt ns = (PetscInt)e.size();
+  const double h = g.H / ns;
+  std::vector<double> base(ns + 1, 0.0), f(ns);
+  for (PetscInt k = 0; k < ns; ++k) {
+    f[k] = std::exp(e[k]);
+    base[k + 1] = base[k] + h * f[k];
+  }
+  for (PetscInt k = 0; k < g.size(); ++k) {
+    const double u = g.y[k] - g.r[k];
+    const PetscInt sl = std::min(ns - 1, std::max<PetscInt>(0, (PetscInt)(u / h)));
+    g.y[k] = g.r[k] + base[sl] + (u - sl * h) * f[sl];
+  }
+  g.H = base[ns];
+}
+
+PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog, GrowStats *st)
+{
+  PetscFunctionBeginUser;
+  const double t0 = MPI_Wtime();
+  const double A = g.area();
+  const double H_jam_guess = A / (g.Lx * kPhiJamGuess);
+  PairList pl;
+  pl.build(g);
+  // One controller: the box height follows the mean overlap m of the overlapping pairs
+  // towards a target tau, ln H += clamp(k (m - tau), +-rate); tau starts at
+  // -cd_grow_overlap (the fast, soft compression through the jamming point) and is
+  // divided by 4 each time H has settled (or, once annealing, after 2000 passes), down to -cd_grow_final_overlap (the packing just jammed:
+  // every contact of the network closed by a small overlap, which the CD relaxation's
+  // first step removes).
+  const double eps1 = sp.grow_overlap, eps2 = sp.grow_final_overlap;
+  double tau = eps1;
+  PetscInt pass = 0, rebuilds = 1, window_start = 0, level_passes = 0;
+  double lnH_window = std::log(g.H), rate = 0;
+  PassResult res;
+  bool done = false;
+  const PetscInt ns = std::max<PetscInt>(1, (PetscInt)std::floor(H_jam_guess / 5.0));  // slabs of ~5 d when jammed
+  std::vector<double> ssum(ns), scnt(ns), strain(ns);
+  const double beta = sp.grow_momentum;
+  std::vector<double> vx(beta > 0 ? g.size() : 0, 0.0), vy(vx.size(), 0.0), xo, yo;
+  for (pass = 0; pass < sp.grow_passes && !done; ++pass) {
+    // Heavy-ball step: each disk keeps -cd_grow_momentum of its last pass's displacement
+    // (the projection then acts like inelastic collisions), which lets the packing
+    // rearrange towards the density of the dynamic compression.
+    if (beta > 0) {
+      xo = g.x;
+      yo = g.y;
+      for (PetscInt q = 0; q < g.size(); ++q) { g.x[q] += beta * vx[q]; g.y[q] += beta * vy[q]; }
+    }
+    res = project(g, pl, ssum, scnt);
+    if (beta > 0)
+      for (PetscInt q = 0; q < g.size(); ++q) { vx[q] = g.x[q] - xo[q]; vy[q] = g.y[q] - yo[q]; }
+    const double m = res.overlapping ? res.sum_overlap / res.overlapping : 0.0;
+    const double H_before = g.H;
+    for (PetscInt k = 0; k < ns; ++k) {
+      const double ms = scnt[k] > 0 ? ssum[k] / scnt[k] : 0.0;
+      // Far from jamming (few or small overlaps) at the full rate, then proportional.
+      strain[k] = ms < 0.25 * tau ? -sp.grow_rate : std::max(-sp.grow_rate, std::min(sp.grow_rate, 0.05 * (ms - tau)));
+    }
+    strain_y(g, strain);
+    rate = std::log(g.H / H_before);
+    if (pass - window_start >= 100) {
+      // Settled: H moved by less than the target overlap over 100 passes (or 1000 passes
+      // at the final target).
+      level_passes += pass - window_start;
+      if (std::abs(std::log(g.H) - lnH_window) < 0.05 * tau || (tau < eps1 && level_passes >= 2000)) {
+        if (tau <= eps2) done = true;
+        tau = std::max(eps2, 0.25 * tau);
+        level_passes = 0;
+      }
+      window_start = pass;
+      lnH_window = std::log(g.H);
+    }
+    if (pl.stale(g)) { pl.build(g); ++rebuilds; }
+    if (prog.due(PETSC_COMM_WORLD)) {
+      const double el = prog.elapsed(), phi = A / (g.Lx * g.H);
+      const double pps = (pass + 1) / std::max(1e-9, MPI_Wtime() - t0);
+      std::string left = "?";
+      if (rate < 0 && g.H > H_jam_guess) left = fmt_time(std::log(g.H / H_jam_guess) / -rate / pps);
+      else left = "~" + fmt_time(300 * std::log(std::max(1.0, tau / eps2)) / std::log(4.0) / pps) + " (annealing)";
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                            "  packing geometry: pass %" PetscInt_FMT " phi %.4f (jamming ~%.2f) mean overlap %.2e (target %.1e) max %.2e (%.0f passes/s, %s, left %s)\n",
+                            pass, phi, kPhiJamGuess, m, tau, res.max_overlap, pps, fmt_time(el).c_str(), left.c_str()));
+    }
+  }
+  (void)H_jam_guess;
+  // Canonical order: cell order of the final positions (the disks' ids).
+  pl.build(g);
+  st->passes = pass;
+  st->phi_geometry = A / (g.Lx * g.H);
+  st->t_geometry = MPI_Wtime() - t0;
+  if (!prog.quiet())
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  packing geometry: done, %" PetscInt_FMT " passes (%" PetscInt_FMT " list builds), phi %.4f, max overlap %.2e, %s\n", pass,
+                          rebuilds, st->phi_geometry, res.max_overlap, fmt_time(st->t_geometry).c_str()));
+  PetscCheck(done, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED,
+             "packing geometry: %" PetscInt_FMT " passes (-cd_grow_passes) without settling at the mean overlap -cd_grow_final_overlap %g (largest now %g)", sp.grow_passes,
+             eps2, res.max_overlap);
+  PetscFunctionReturn(0);
+}
+
+// The scene of the geometry: disks in its order (ids 0..n-1), bottom wall fixed at 0, top
+// wall at H under the pressure (mass: one layer of disks unless -cd_wall_mass).
+void geometry_scene(const SceneParams &sp, const Geometry &g, Scene *s)
+{
+  s->p.clear();
+  s->p.reserve(g.size());
+  for (PetscInt k = 0; k < g.size(); ++k) s->p.add_disk(k, g.x[k], g.y[k], g.r[k], s->mat.rho);
+  s->walls.clear();
+  Wall bot;
+  bot.name = "bottom"; bot.axis = 1; bot.side = +1; bot.pos = 0; bot.mu = sp.mu_wall;
+  Wall top;
+  top.name = "top"; top.axis = 1; top.side = -1; top.pos = g.H; top.mu = sp.mu_wall;
+  top.mass = sp.wall_mass > 0 ? sp.wall_mass : 0.6388 * s->mat.rho * g.Lx / 0.9;
+  top.force = -sp.pressure * g.Lx;
+  s->walls.push_back(bot);
+  s->walls.push_back(top);
+  s->box = Box{0.0, g.Lx, 0.0, g.H, true};
+  s->pressure = sp.pressure;
+  s->dt = sp.dt;
+  s->n_global = g.size();
+  s->p.n_native = s->p.size();
+}
+
+// ---------------------------------------------------------------------------------------
+// Phase 2: CD relaxation on the distributed engine.
+
+// Sum over the ranks of the normal impulses on each wall, / dt.
+PetscErrorCode wall_normal_forces(const Simulation &sim, std::vector<double> *f)
+{
+  PetscFunctionBeginUser;
+  std::vector<double> loc(sim.scene.walls.size(), 0.0);
+  const ContactList &pw = sim.contacts.pw;
+  for (PetscInt k = 0; k < pw.n_owned; ++k) loc[pw.row[k].j] += pw.row[k].rn / sim.scene.dt;
+  f->assign(loc.size(), 0.0);
+  PetscCallMPI(MPI_Allreduce(loc.data(), f->data(), (int)loc.size(), MPI_DOUBLE, MPI_SUM, sim.comm));
+  PetscFunctionReturn(0);
+}
+
+void zero_velocities(Simulation &sim)
+{
+  Particles &p = sim.scene.p;
+  std::fill(p.vx.begin(), p.vx.end(), 0.0);
+  std::fill(p.vy.begin(), p.vy.end(), 0.0);
+  std::fill(p.w.begin(), p.w.end(), 0.0);
+  for (Wall &w : sim.scene.walls) w.v_normal = 0;
+}
+
+// Every rank's natives gathered into the whole scene, in id order, on every rank.
+PetscErrorCode gather_scene(const Simulation &sim, Scene *out)
+{
+  PetscFunctionBeginUser;
+  const Particles &p = sim.scene.p;
+  const int nloc = (int)p.n_native;
+  PetscMPIInt size;
+  PetscCallMPI(MPI_Comm_size(sim.comm, &size));
+  std::vector<int> cnt(size), off(size + 1, 0);
+  PetscCallMPI(MPI_Allgather(&nloc, 1, MPI_INT, cnt.data(), 1, MPI_INT, sim.comm));
+  for (int r = 0; r < size; ++r) off[r + 1] = off[r] + cnt[r];
+  const PetscInt n = off[size];
+  std::vector<PetscInt> gid(n);
+  PetscCallMPI(MPI_Allgatherv(p.gid.data(), nloc, MPIU_INT, gid.data(), cnt.data(), off.data(), MPIU_INT, sim.comm));
+  Scene &s = *out;
+  s.p.clear();
+  s.p.resize(n);
+  for (PetscInt k = 0; k < n; ++k) {
+    PetscCheck(gid[k] >= 0 && gid[k] < n, sim.comm, PETSC_ERR_PLIB, "gathered id %" PetscInt_FMT " out of range", gid[k]);
+    s.p.gid[gid[k]] = gid[k];
+  }
+  std::vector<double> buf(n);
+  for (int f = 0; f < kParticleFieldCount; ++f) {
+    const std::vector<double> &src = p.*(kParticleFields[f].member);
+    PetscCallMPI(MPI_Allgatherv(src.data(), nloc, MPI_DOUBLE, buf.data(), cnt.data(), off.data(), MPI_DOUBLE, sim.comm));
+    std::vector<double> &dst = s.p.*(kParticleFields[f].member);
+    for (PetscInt k = 0; k < n; ++k) dst[gid[k]] = buf[k];
+  }
+  s.p.n_native = n;
+  s.n_global = n;
+  PetscFunctionReturn(0);
+}
+
+// A warm start with the right load path: a frictionless guess of the normal impulse of
+// every contact of the network (gap below net_gap) such that each horizontal slab of
+// height 5 carries sigma_yy = P on average (Love's formula: P Lx h = sum f_n d n_y^2 over
+// the slab's contacts, one f_n per slab) and each wall P Lx, spread evenly over its
+// contacts. The solver then corrects local imbalances only; from zero impulses the load
+// would have to diffuse through the whole height (sweeps ~ height^2).
+PetscErrorCode mean_field_impulses(const Scene &s, double P, double net_gap, ImpulseMemory *mem)
+{
+  PetscFunctionBeginUser;
+  Contacts c;
+  DetectOptions dopt;
+  PetscCall(detect_contacts(s, c, dopt, dopt.margin, nullptr));
+  const Particles &p = s.p;
+  const double Lx = s.box.Lx(), dt = s.dt, hs = 5.0;
+  double ylo = INFINITY, yhi = -INFINITY;
+  for (PetscInt k = 0; k < p.size(); ++k) { ylo = std::min(ylo, p.y[k]); yhi = std::max(yhi, p.y[k]); }
+  const PetscInt ns = std::max<PetscInt>(1, (PetscInt)std::ceil((yhi - ylo) / hs));
+  const double h = (yhi - ylo) / ns;
+  std::vector<double> sum(ns, 0.0);
+  auto slab = [&](double y) { return std::min(ns - 1, std::max<PetscInt>(0, (PetscInt)((y - ylo) / h))); };
+  ContactList &pp = c.pp;
+  for (PetscInt k = 0; k < pp.size(); ++k) {
+    ContactRow &row = pp.row[k];
+    row.rn = row.rt = 0;
+    if (pp.gap[k] >= net_gap) continue;
+    const double d = p.r[row.i] + p.r[row.j];
+    sum[slab(0.5 * (p.y[row.i] + p.y[row.j]))] += d * row.ny * row.ny;
+  }
+  for (PetscInt k = 0; k < pp.size(); ++k) {
+    ContactRow &row = pp.row[k];
+    if (pp.gap[k] >= net_gap) continue;
+    const double sm = sum[slab(0.5 * (p.y[row.i] + p.y[row.j]))];
+    if (sm > 0) row.rn = dt * P * Lx * h / sm;
+  }
+  std::vector<PetscInt> nw(s.walls.size(), 0);
+  ContactList &pw = c.pw;
+  for (PetscInt k = 0; k < pw.size(); ++k) if (pw.gap[k] < net_gap) nw[pw.row[k].j]++;
+  for (PetscInt k = 0; k < pw.size(); ++k) {
+    ContactRow &row = pw.row[k];
+    row.rt = 0;
+    row.rn = pw.gap[k] < net_gap && nw[row.j] > 0 ? dt * P * Lx / nw[row.j] : 0.0;
+  }
+  mem->store(c);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode relax(const SceneParams &sp, Scene *s, Progress &prog, GrowStats *st)
+{
+  PetscFunctionBeginUser;
+  const double t0 = MPI_Wtime();
+  PetscMPIInt size;
+  PetscCallMPI(MPI_Comm_size(PETSC_COMM_WORLD, &size));
+  auto sim = std::make_unique<Simulation>();
+  sim->comm = PETSC_COMM_WORLD;
+  sim->scene = std::move(*s);
+  sim->scene.mat.mu_p = sp.mu;
+  for (Wall &w : sim->scene.walls) w.mu = sp.mu_wall;
+  sim->solver.type = "nlgs";
+  sim->solver.convergence = Convergence::Natural;
+  sim->solver.tol = sp.packing_tol;
+  sim->solver.max_sweeps = sp.packing_sweeps;
+  sim->solver.check_interval = 10;
+  sim->solver.seed = sp.seed;
+  PetscCall(sim->setup());
+  ImpulseMemory guess;
+  PetscCall(mean_field_impulses(sim->scene, sp.pressure, std::max(1e-4, 10 * sp.grow_final_overlap), &guess));
+  std::unique_ptr<Distributed> dist;
+  if (size > 1) {
+    DecomposeOptions dopt;
+    dopt.type = "orb";
+    dopt.lb_threshold = -1;  // no time-based balancing: the relaxation is reproducible
+    PetscCall(DistributedSetup(*sim, dopt, &dist));
+  }
+  if (!std::getenv("NSCD_NO_GUESS")) sim->memory = std::move(guess);  // every key on every rank: each recalls its own rows
+  const double PLx = sp.pressure * sim->scene.box.Lx();
+  const double n = (double)sim->scene.n_global;
+  // Stages. settle: the top wall pushes with -cd_packing_load times P Lx and the solves
+  // stop at 20 -cd_packing_tol, so the network closes (and the geometry's overlaps open)
+  // in few steps: a quasi-static step moves a disk by ~dt^2 F / M, and a rigid packing's
+  // equilibrium scales with its load. Then the load comes down by factors of ~3 to P Lx,
+  // with solves to -cd_packing_tol, the impulses scaled with it: the overlaps a solve
+  // leaves scale with the load too, and under a load much smaller than the one they were
+  // made under their Signorini correction (u_n = -g/dt) would lift the packing off the
+  // bottom wall. Each stage ends when its solves converge with both walls carrying the
+  // load within 2 -cd_packing_wall_tol (the last: -cd_packing_wall_tol) for 2 steps.
+  PetscInt k = 0, good = 0, stage_steps = 0;
+  std::vector<double> fw;
+  double ratio_b = 0, ratio_t = 0, ke = 0;
+  std::vector<double> loads;
+  {
+    const int nl = (int)std::ceil(std::log(sp.packing_load) / std::log(3.0));
+    for (int j = 0; j <= nl; ++j) loads.push_back(nl > 0 ? std::pow(sp.packing_load, 1.0 - (double)j / nl) : 1.0);
+    loads.insert(loads.begin(), loads.front());  // the loose settle stage
+  }
+  size_t stage = 0;
+  Wall &topw = sim->scene.walls[1];
+  const double force0 = topw.force;
+  topw.force = force0 * loads[0];
+  sim->solver.tol = loads.size() > 1 ? 20 * sp.packing_tol : sp.packing_tol;
+  const PetscInt stage_cap = std::max<PetscInt>(2, sp.packing_steps / (PetscInt)loads.size());
+  bool done = false;
+  for (k = 0; k < sp.packing_steps && !done; ++k) {
+    PetscCall(sim->step());
+    ++stage_steps;
+    ke = sim->kinetic_energy() / n;
+    zero_velocities(*sim);
+    PetscCall(wall_normal_forces(*sim, &fw));
+    const double lf = loads[stage];
+    const bool last = stage + 1 == loads.size();
+    ratio_b = fw[0] / (PLx * lf);
+    ratio_t = fw[1] / (PLx * lf);
+    st->relax_sweeps += sim->last.solve.sweeps;
+    const double wtol = last ? sp.packing_wall_tol : 2 * sp.packing_wall_tol;
+    const bool ok = sim->last.solve.status == SolveStatus::Converged && sim->last.max_penetration <= 1e-3 &&
+                    std::abs(ratio_b - 1) <= wtol && std::abs(ratio_t - 1) <= wtol;
+    good = ok ? good + 1 : 0;
+    done = last && good >= 2;
+    if (prog.due(PETSC_COMM_WORLD, done)) {
+      const double el = MPI_Wtime() - t0;
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                            "  packing relaxation: stage %d/%d (load %.3g P) step %" PetscInt_FMT " (cap %" PetscInt_FMT ") sweeps %" PetscInt_FMT " %s error %.2e (tol %.0e) overlap %.2e ke/n %.1e wall force / load: bottom %.4f top %.4f (%.2f steps/s, %s)\n",
+                            (int)stage + 1, (int)loads.size(), lf, k + 1, sp.packing_steps, sim->last.solve.sweeps, to_string(sim->last.solve.status), sim->last.solve.error,
+                            sim->solver.tol, sim->last.max_penetration, ke, ratio_b, ratio_t, (k + 1) / std::max(el, 1e-9), fmt_time(el).c_str()));
+    }
+    if (!last && (good >= 2 || stage_steps >= stage_cap)) {
+      const double f = loads[stage + 1] / loads[stage];
+      ++stage;
+      stage_steps = 0;
+      good = 0;
+      topw.force = force0 * loads[stage];
+      sim->solver.tol = sp.packing_tol;
+      for (double &v : sim->memory.rn) v *= f;
+      for (double &v : sim->memory.rt) v *= f;
+      for (double &v : sim->memory.tr) v *= f;
+    }
+  }
+  const bool capped = !done;
+  k = std::max<PetscInt>(0, k - 1);
+  st->relax_steps = std::min(k + 1, sp.packing_steps);
+  st->converged = !capped;
+  st->error = sim->last.solve.error;
+  st->max_overlap = sim->last.max_penetration;
+  st->wall_ratio_bottom = ratio_b;
+  st->wall_ratio_top = ratio_t;
+  if (!st->converged)
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                          "warning: packing relaxation stopped at the -cd_packing_steps cap %" PetscInt_FMT " before the packing was an equilibrium (error %.2e, tol %.0e; overlap %.2e; bottom wall %.4f P Lx); raise -cd_packing_steps\n",
+                          sp.packing_steps, st->error, sp.packing_tol, st->max_overlap, ratio_b));
+  sim->scene.time = 0;
+  sim->scene.step = 0;
+  if (!sp.packing_save.empty()) {
+    SnapshotWriter w;
+    PetscCall(w.open(sp.packing_save, PETSC_COMM_WORLD));
+    PetscCall(w.write(sim->scene, sim->contacts, PETSC_COMM_WORLD));
+    PetscCall(w.close());
+    if (!prog.quiet()) PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  packing written to %s.h5 (reuse with -cd_load %s.h5)\n", sp.packing_save.c_str(), sp.packing_save.c_str()));
+  }
+  Scene out;
+  PetscCall(gather_scene(*sim, &out));
+  out.name = sim->scene.name;
+  out.walls = sim->scene.walls;
+  out.box = sim->scene.box;
+  out.box.yhi = out.walls[1].pos;
+  out.mat = sim->scene.mat;
+  out.dt = sim->scene.dt;
+  out.pressure = sim->scene.pressure;
+  dist.reset();
+  sim.reset();
+  *s = std::move(out);
+  st->t_relax = MPI_Wtime() - t0;
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+const char *PackingPrepResolved(const SceneParams &sp)
+{
+  if (sp.packing_prep == "auto") return sp.n >= kGrowAutoDisks ? "grow" : "compress";
+  return sp.packing_prep.c_str();
+}
+
+PetscErrorCode PackingPresetApply(const std::string &name, SceneParams *sp)
+{
+  PetscFunctionBeginUser;
+  for (const Preset &p : kPresets)
+    if (name == p.name) {
+      sp->preset = p.name;
+      sp->name = "packing";
+      sp->n = p.n;
+      sp->lx = p.lx;
+      sp->packing_prep = "grow";
+      PetscFunctionReturn(0);
+    }
+  std::string known;
+  for (const Preset &p : kPresets) known += std::string(known.empty() ? "" : ", ") + p.name;
+  SETERRQ(PETSC_COMM_WORLD, PETSC_ERR_ARG_UNKNOWN_TYPE, "Unknown preset -cd_preset %s (known: %s)", name.c_str(), known.c_str());
+}
+
+PetscErrorCode PackingPresetFromCommandLine(SceneParams *sp)
+{
+  char name[64] = "";
+  PetscBool set = PETSC_FALSE;
+  PetscFunctionBeginUser;
+  std::string help = "Named scene of the thesis (9.5.1, Fig. 9.7), a packing built with -cd_packing_prep grow:";
+  for (const Preset &p : kPresets) help += std::string(" ") + p.name + " (" + p.what + ");";
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Scene presets", "Scene");
+  PetscCall(PetscOptionsString("-cd_preset", help.c_str(), "SceneBuild", name, name, sizeof(name), &set));
+  PetscOptionsEnd();
+  if (set) {
+    PetscCheck(name[0], PETSC_COMM_WORLD, PETSC_ERR_ARG_WRONG, "-cd_preset needs a name (fig97_small, fig97_medium, fig97_large)");
+    PetscCall(PackingPresetApply(name, sp));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp)
+{
+  PetscBool set;
+  char prep[32], save[PETSC_MAX_PATH_LEN];
+  PetscFunctionBeginUser;
+  PetscCall(PetscStrncpy(prep, sp->packing_prep.c_str(), sizeof(prep)));
+  PetscCall(PetscStrncpy(save, sp->packing_save.c_str(), sizeof(save)));
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Packing preparation", "Scene");
+  PetscCall(PetscOptionsString("-cd_packing_prep", "Preparation of the packing scene: compress (the top wall compresses a loose placement until at rest), grow (affine compression with overlap projection, then a CD relaxation on every rank: minutes for 10^5-10^6 disks) or auto (grow from 4096 disks on)", "SceneBuild", prep, prep, sizeof(prep), &set));
+  PetscCall(NscdOptionsReal("-cd_lx", "Width Lx of packings (0: from -cd_aspect)", "SceneBuild", sp->lx, &sp->lx, &set));
+  PetscCall(NscdOptionsReal("-cd_grow_overlap", "grow: largest overlap (diameters) while compressing", "SceneBuild", sp->grow_overlap, &sp->grow_overlap, &set));
+  PetscCall(NscdOptionsReal("-cd_grow_final_overlap", "grow: largest overlap the geometry leaves to the CD relaxation", "SceneBuild", sp->grow_final_overlap, &sp->grow_final_overlap, &set));
+  PetscCall(NscdOptionsReal("-cd_grow_momentum", "grow: share of its last displacement a disk keeps at the next pass (0: plain projection)", "SceneBuild", sp->grow_momentum, &sp->grow_momentum, &set));
+  PetscCall(NscdOptionsReal("-cd_grow_rate", "grow: largest relative compression of the box per pass", "SceneBuild", sp->grow_rate, &sp->grow_rate, &set));
+  PetscCall(NscdOptionsInt("-cd_grow_passes", "grow: cap on geometry passes", "SceneBuild", sp->grow_passes, &sp->grow_passes, &set));
+  PetscCall(NscdOptionsReal("-cd_packing_tol", "grow: natural-map tolerance of the CD relaxation", "SceneBuild", sp->packing_tol, &sp->packing_tol, &set));
+  PetscCall(NscdOptionsInt("-cd_packing_sweeps", "grow: sweep cap per CD relaxation step", "SceneBuild", sp->packing_sweeps, &sp->packing_sweeps, &set));
+  PetscCall(NscdOptionsInt("-cd_packing_steps", "grow: cap on CD relaxation steps", "SceneBuild", sp->packing_steps, &sp->packing_steps, &set));
+  PetscCall(NscdOptionsReal("-cd_packing_load", "grow: the relaxation first settles the packing under this many times the confining pressure (a rigid packing's equilibrium scales with its load; quasi-static steps move disks by dt^2 F / M), then scales its impulses back", "SceneBuild", sp->packing_load, &sp->packing_load, &set));
+  PetscCall(NscdOptionsReal("-cd_packing_wall_tol", "grow: the relaxation ends when both walls carry P Lx within this relative tolerance (and the solve converged)", "SceneBuild", sp->packing_wall_tol, &sp->packing_wall_tol, &set));
+  PetscCall(PetscOptionsString("-cd_packing_save", "grow: write the prepared packing (with its equilibrium impulses) to this base path (.h5/.xdmf); reuse it with -cd_load PATH.h5", "SceneBuild", save, save, sizeof(save), &set));
+  PetscOptionsEnd();
+  sp->packing_prep = prep;
+  sp->packing_save = save;
+  // -cd_quiet belongs to the app (nscd-sim's run options); read here without listing it twice.
+  PetscBool q = PETSC_FALSE;
+  PetscCall(PetscOptionsGetBool(nullptr, nullptr, "-cd_quiet", &q, &set));
+  sp->prep_quiet = q;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode BuildGrownPacking(const SceneParams &sp, Scene *s, GrowStats *stats)
+{
+  PetscFunctionBeginUser;
+  GrowStats local;
+  GrowStats *st = stats ? stats : &local;
+  *st = GrowStats();
+  PetscCheck(sp.grow_overlap > 0 && sp.grow_overlap < 0.5, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_grow_overlap %g must lie in (0, 0.5)", sp.grow_overlap);
+  PetscCheck(sp.grow_final_overlap > 0 && sp.grow_final_overlap <= sp.grow_overlap, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+             "-cd_grow_final_overlap %g must lie in (0, -cd_grow_overlap]", sp.grow_final_overlap);
+  PetscCheck(sp.grow_momentum >= 0 && sp.grow_momentum < 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_grow_momentum %g must lie in [0, 1)", sp.grow_momentum);
+  PetscCheck(sp.grow_rate > 0 && sp.grow_rate < 0.1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_grow_rate %g must lie in (0, 0.1)", sp.grow_rate);
+  PetscCheck(sp.grow_passes >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_grow_passes %" PetscInt_FMT " must be >= 1", sp.grow_passes);
+  PetscCheck(sp.packing_tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_tol %g must be positive", sp.packing_tol);
+  PetscCheck(sp.packing_sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_sweeps %" PetscInt_FMT " must be >= 1", sp.packing_sweeps);
+  PetscCheck(sp.packing_steps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_steps %" PetscInt_FMT " must be >= 1", sp.packing_steps);
+  PetscCheck(sp.packing_load >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_load %g must be >= 1", sp.packing_load);
+  PetscCheck(sp.packing_wall_tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_wall_tol %g must be positive", sp.packing_wall_tol);
+  const double area = 0.6388 * sp.n / 0.82;
+  const double Lx = sp.lx > 0 ? sp.lx : std::sqrt(area * sp.aspect);
+  PetscCheck(Lx >= 4.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
+             "A packing of %" PetscInt_FMT " disks %s %g is narrower than 4 diameters: use more disks or a larger %s", sp.n, sp.lx > 0 ? "with -cd_lx" : "with aspect",
+             sp.lx > 0 ? sp.lx : sp.aspect, sp.lx > 0 ? "-cd_lx" : "-cd_aspect");
+  if (const char *e = std::getenv("NSCD_PROGRESS_EVERY")) kPrintEvery = std::atof(e);  // (debugging)
+  Progress prog(sp.prep_quiet);
+  Geometry g;
+  PetscCall(random_placement(sp, Lx, &g));
+  if (sp.prep_steps > 0) {
+    if (!prog.quiet())
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "packing (grow): %" PetscInt_FMT " disks, Lx %g; phase 1 geometry (every rank), phase 2 CD relaxation\n", sp.n, Lx));
+    PetscCall(grow_geometry(sp, g, prog, st));
+  }
+  geometry_scene(sp, g, s);
+  if (sp.prep_steps > 0) {
+    PetscCall(relax(sp, s, prog, st));
+    if (!prog.quiet())
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD,
+                            "packing (grow): done in %s (geometry %s, relaxation %s: %" PetscInt_FMT " steps, %" PetscInt_FMT " sweeps); phi %.4f, Ly %.2f, error %.2e, overlap %.2e, bottom wall %.4f P Lx\n",
+                            fmt_time(st->t_geometry + st->t_relax).c_str(), fmt_time(st->t_geometry).c_str(), fmt_time(st->t_relax).c_str(), st->relax_steps,
+                            st->relax_sweeps, g.area() / (Lx * s->walls[1].pos), s->walls[1].pos, st->error, st->max_overlap, st->wall_ratio_bottom));
+    s->prep_steps = st->relax_steps;
+    s->prep_capped = !st->converged;
+  }
+  s->time = 0;
+  s->step = 0;
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd
