@@ -9,7 +9,6 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <random>
@@ -22,7 +21,7 @@ namespace {
 constexpr double kPhiStart = 0.3;   // solid fraction of the random sequential addition
 constexpr double kPhiJamGuess = 0.84; // for the time-left estimate only
 constexpr double kSkin = 0.1;       // neighbour-list skin (diameters)
-static double kPrintEvery = 3.0; // seconds between progress lines
+static double kPrintEvery = 3.0; // seconds between progress lines (-cd_progress_interval)
 
 struct Preset {
   const char *name;
@@ -296,12 +295,15 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
   // One controller: the box height follows the mean overlap m of the overlapping pairs
   // towards a target tau, ln H += clamp(k (m - tau), +-rate); tau starts at
   // -cd_grow_overlap (the fast, soft compression through the jamming point) and is
-  // divided by 4 each time H has settled (or, once annealing, after 2000 passes), down to -cd_grow_final_overlap (the packing just jammed:
+  // divided by 10 each time H has settled (or after 4000 passes at the first target,
+  // where the packing creeps towards the density of the dynamic compression, 1000 at the
+  // others), down to -cd_grow_final_overlap (the packing just jammed:
   // every contact of the network closed by a small overlap, which the CD relaxation's
   // first step removes).
   const double eps1 = sp.grow_overlap, eps2 = sp.grow_final_overlap;
   double tau = eps1;
   PetscInt pass = 0, rebuilds = 1, window_start = 0, level_passes = 0;
+  bool level_started = false;
   double lnH_window = std::log(g.H), rate = 0;
   PassResult res;
   bool done = false;
@@ -330,13 +332,16 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
     }
     strain_y(g, strain);
     rate = std::log(g.H / H_before);
+    // The pass cap of a level counts from solid fraction 0.8 on (no random packing of these
+    // disks jams below it; before, the overlaps are those of collisions).
+    if (A / (g.Lx * g.H) >= 0.8) level_started = true;
     if (pass - window_start >= 100) {
       // Settled: H moved by less than the target overlap over 100 passes (or 1000 passes
       // at the final target).
-      level_passes += pass - window_start;
-      if (std::abs(std::log(g.H) - lnH_window) < 0.05 * tau || (tau < eps1 && level_passes >= 2000)) {
+      if (level_started) level_passes += pass - window_start;
+      if (std::abs(std::log(g.H) - lnH_window) < 0.05 * tau || level_passes >= (tau >= eps1 ? 4000 : 1000)) {
         if (tau <= eps2) done = true;
-        tau = std::max(eps2, 0.25 * tau);
+        tau = std::max(eps2, 0.1 * tau);
         level_passes = 0;
       }
       window_start = pass;
@@ -348,7 +353,7 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
       const double pps = (pass + 1) / std::max(1e-9, MPI_Wtime() - t0);
       std::string left = "?";
       if (rate < 0 && g.H > H_jam_guess) left = fmt_time(std::log(g.H / H_jam_guess) / -rate / pps);
-      else left = "~" + fmt_time(300 * std::log(std::max(1.0, tau / eps2)) / std::log(4.0) / pps) + " (annealing)";
+      else left = "~" + fmt_time(1000 * std::log10(std::max(1.0, tau / eps2)) / pps) + " (annealing)";
       PetscCall(PetscPrintf(PETSC_COMM_WORLD,
                             "  packing geometry: pass %" PetscInt_FMT " phi %.4f (jamming ~%.2f) mean overlap %.2e (target %.1e) max %.2e (%.0f passes/s, %s, left %s)\n",
                             pass, phi, kPhiJamGuess, m, tau, res.max_overlap, pps, fmt_time(el).c_str(), left.c_str()));
@@ -449,52 +454,6 @@ PetscErrorCode gather_scene(const Simulation &sim, Scene *out)
   PetscFunctionReturn(0);
 }
 
-// A warm start with the right load path: a frictionless guess of the normal impulse of
-// every contact of the network (gap below net_gap) such that each horizontal slab of
-// height 5 carries sigma_yy = P on average (Love's formula: P Lx h = sum f_n d n_y^2 over
-// the slab's contacts, one f_n per slab) and each wall P Lx, spread evenly over its
-// contacts. The solver then corrects local imbalances only; from zero impulses the load
-// would have to diffuse through the whole height (sweeps ~ height^2).
-PetscErrorCode mean_field_impulses(const Scene &s, double P, double net_gap, ImpulseMemory *mem)
-{
-  PetscFunctionBeginUser;
-  Contacts c;
-  DetectOptions dopt;
-  PetscCall(detect_contacts(s, c, dopt, dopt.margin, nullptr));
-  const Particles &p = s.p;
-  const double Lx = s.box.Lx(), dt = s.dt, hs = 5.0;
-  double ylo = INFINITY, yhi = -INFINITY;
-  for (PetscInt k = 0; k < p.size(); ++k) { ylo = std::min(ylo, p.y[k]); yhi = std::max(yhi, p.y[k]); }
-  const PetscInt ns = std::max<PetscInt>(1, (PetscInt)std::ceil((yhi - ylo) / hs));
-  const double h = (yhi - ylo) / ns;
-  std::vector<double> sum(ns, 0.0);
-  auto slab = [&](double y) { return std::min(ns - 1, std::max<PetscInt>(0, (PetscInt)((y - ylo) / h))); };
-  ContactList &pp = c.pp;
-  for (PetscInt k = 0; k < pp.size(); ++k) {
-    ContactRow &row = pp.row[k];
-    row.rn = row.rt = 0;
-    if (pp.gap[k] >= net_gap) continue;
-    const double d = p.r[row.i] + p.r[row.j];
-    sum[slab(0.5 * (p.y[row.i] + p.y[row.j]))] += d * row.ny * row.ny;
-  }
-  for (PetscInt k = 0; k < pp.size(); ++k) {
-    ContactRow &row = pp.row[k];
-    if (pp.gap[k] >= net_gap) continue;
-    const double sm = sum[slab(0.5 * (p.y[row.i] + p.y[row.j]))];
-    if (sm > 0) row.rn = dt * P * Lx * h / sm;
-  }
-  std::vector<PetscInt> nw(s.walls.size(), 0);
-  ContactList &pw = c.pw;
-  for (PetscInt k = 0; k < pw.size(); ++k) if (pw.gap[k] < net_gap) nw[pw.row[k].j]++;
-  for (PetscInt k = 0; k < pw.size(); ++k) {
-    ContactRow &row = pw.row[k];
-    row.rt = 0;
-    row.rn = pw.gap[k] < net_gap && nw[row.j] > 0 ? dt * P * Lx / nw[row.j] : 0.0;
-  }
-  mem->store(c);
-  PetscFunctionReturn(0);
-}
-
 PetscErrorCode relax(const SceneParams &sp, Scene *s, Progress &prog, GrowStats *st)
 {
   PetscFunctionBeginUser;
@@ -513,8 +472,6 @@ PetscErrorCode relax(const SceneParams &sp, Scene *s, Progress &prog, GrowStats 
   sim->solver.check_interval = 10;
   sim->solver.seed = sp.seed;
   PetscCall(sim->setup());
-  ImpulseMemory guess;
-  PetscCall(mean_field_impulses(sim->scene, sp.pressure, std::max(1e-4, 10 * sp.grow_final_overlap), &guess));
   std::unique_ptr<Distributed> dist;
   if (size > 1) {
     DecomposeOptions dopt;
@@ -522,7 +479,6 @@ PetscErrorCode relax(const SceneParams &sp, Scene *s, Progress &prog, GrowStats 
     dopt.lb_threshold = -1;  // no time-based balancing: the relaxation is reproducible
     PetscCall(DistributedSetup(*sim, dopt, &dist));
   }
-  if (!std::getenv("NSCD_NO_GUESS")) sim->memory = std::move(guess);  // every key on every rank: each recalls its own rows
   const double PLx = sp.pressure * sim->scene.box.Lx();
   const double n = (double)sim->scene.n_global;
   // Stages. settle: the top wall pushes with -cd_packing_load times P Lx and the solves
@@ -684,6 +640,7 @@ PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp)
   PetscCall(NscdOptionsInt("-cd_packing_steps", "grow: cap on CD relaxation steps", "SceneBuild", sp->packing_steps, &sp->packing_steps, &set));
   PetscCall(NscdOptionsReal("-cd_packing_load", "grow: the relaxation first settles the packing under this many times the confining pressure (a rigid packing's equilibrium scales with its load; quasi-static steps move disks by dt^2 F / M), then scales its impulses back", "SceneBuild", sp->packing_load, &sp->packing_load, &set));
   PetscCall(NscdOptionsReal("-cd_packing_wall_tol", "grow: the relaxation ends when both walls carry P Lx within this relative tolerance (and the solve converged)", "SceneBuild", sp->packing_wall_tol, &sp->packing_wall_tol, &set));
+  PetscCall(NscdOptionsReal("-cd_progress_interval", "Seconds between the progress lines of the packing preparation (grow; none with -cd_quiet)", "SceneBuild", sp->progress_interval, &sp->progress_interval, &set));
   PetscCall(PetscOptionsString("-cd_packing_save", "grow: write the prepared packing (with its equilibrium impulses) to this base path (.h5/.xdmf); reuse it with -cd_load PATH.h5", "SceneBuild", save, save, sizeof(save), &set));
   PetscOptionsEnd();
   sp->packing_prep = prep;
@@ -710,6 +667,7 @@ PetscErrorCode BuildGrownPacking(const SceneParams &sp, Scene *s, GrowStats *sta
   PetscCheck(sp.packing_tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_tol %g must be positive", sp.packing_tol);
   PetscCheck(sp.packing_sweeps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_sweeps %" PetscInt_FMT " must be >= 1", sp.packing_sweeps);
   PetscCheck(sp.packing_steps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_steps %" PetscInt_FMT " must be >= 1", sp.packing_steps);
+  PetscCheck(sp.progress_interval >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_progress_interval %g must be >= 0", sp.progress_interval);
   PetscCheck(sp.packing_load >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_load %g must be >= 1", sp.packing_load);
   PetscCheck(sp.packing_wall_tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_wall_tol %g must be positive", sp.packing_wall_tol);
   const double area = 0.6388 * sp.n / 0.82;
@@ -717,7 +675,7 @@ PetscErrorCode BuildGrownPacking(const SceneParams &sp, Scene *s, GrowStats *sta
   PetscCheck(Lx >= 4.0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE,
              "A packing of %" PetscInt_FMT " disks %s %g is narrower than 4 diameters: use more disks or a larger %s", sp.n, sp.lx > 0 ? "with -cd_lx" : "with aspect",
              sp.lx > 0 ? sp.lx : sp.aspect, sp.lx > 0 ? "-cd_lx" : "-cd_aspect");
-  if (const char *e = std::getenv("NSCD_PROGRESS_EVERY")) kPrintEvery = std::atof(e);  // (debugging)
+  kPrintEvery = sp.progress_interval;
   Progress prog(sp.prep_quiet);
   Geometry g;
   PetscCall(random_placement(sp, Lx, &g));

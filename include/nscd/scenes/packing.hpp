@@ -11,8 +11,9 @@
 //     each slab's strain follows its own mean overlap towards a target tau (full rate
 //     -cd_grow_rate while it is far below), so every slab jams at the same overlap and
 //     no compaction front has to cross the sample (one affine factor for the whole box
-//     leaves the bottom unjammed). tau starts at -cd_grow_overlap and is divided by 4 each
-//     time the box height has settled, down to -cd_grow_final_overlap: the packing ends
+//     leaves the bottom unjammed). tau starts at -cd_grow_overlap and is divided by 10 each
+//     time the box height has settled (or after 4000 passes at the first target, 1000 at
+//     the others), down to -cd_grow_final_overlap: the packing ends
 //     just jammed, every contact of its network closed by a tiny overlap. Frictionless,
 //     like the thesis's preparation (5.2).
 //  2. CD relaxation on the distributed engine (PETSC_COMM_WORLD, ORB without time-based

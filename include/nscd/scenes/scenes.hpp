@@ -67,9 +67,10 @@ struct SceneParams {
   PetscInt packing_sweeps = 500;  // sweep cap per relaxation step (grow)
   PetscInt packing_steps = 400;   // cap on relaxation steps (grow)
   double packing_wall_tol = 1e-2; // |F_bottom / (P Lx) - 1| that ends the relaxation (grow)
-  double packing_load = 100;      // load factor of the relaxation's settling stage (grow)
+  double packing_load = 30;       // load factor of the relaxation's settling stage (grow)
   std::string packing_save;       // write the prepared packing to this .h5 (grow)
   PetscBool prep_quiet = PETSC_FALSE; // -cd_quiet: no progress lines
+  double progress_interval = 3.0; // seconds between progress lines (grow)
 };
 
 typedef PetscErrorCode (*SceneBuilder)(const SceneParams &, Scene *);
