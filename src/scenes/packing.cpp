@@ -600,7 +600,7 @@ PetscErrorCode PackingPresetApply(const std::string &name, SceneParams *sp)
     }
   std::string known;
   for (const Preset &p : kPresets) known += std::string(known.empty() ? "" : ", ") + p.name;
-  SETERRQ(PETSC_COMM_WORLD, PETSC_ERR_ARG_UNKNOWN_TYPE, "Unknown preset -cd_preset %s (known: %s)", name.c_str(), known.c_str());
+  SETERRQ(PETSC_COMM_WORLD, PETSC_ERR_ARG_WRONG, "Unknown preset -cd_preset %s (known: %s)", name.c_str(), known.c_str());
 }
 
 PetscErrorCode PackingPresetFromCommandLine(SceneParams *sp)

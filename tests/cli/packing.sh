@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# The packing preparation "grow" and the Fig. 9.7 presets from the command line (issue 12,
+# part 1): bad preset names and parameters end with one clear message and exit 1; -help
+# lists the options; a preset is built, written once (-cd_packing_save) and reused with
+# -cd_load (no rebuild, the stored impulses as warm start: the first step converges at
+# once); progress lines unless -cd_quiet.
+set -u
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+B=${1:?build dir}
+SIM="$B/nscd-sim"
+T=$(mktemp -d)
+fail=0
+expect_fail() {  # expect_fail "message regex" args...
+  local re=$1; shift
+  out=$("$SIM" "$@" 2>&1); rc=$?
+  if [ $rc -eq 0 ]; then echo "FAIL: nscd-sim $* exited 0"; fail=1; return; fi
+  if ! echo "$out" | grep -Eq "$re"; then echo "FAIL: nscd-sim $* did not say /$re/:"; echo "$out" | tail -5; fail=1; return; fi
+  if echo "$out" | grep -q "Configure options"; then echo "FAIL: nscd-sim $* printed a PETSc trace"; fail=1; fi
+  echo "ok: rejected $* ($(echo "$out" | grep -E "$re" | head -1))"
+}
+expect_fail "Unknown preset -cd_preset fig97_huge \(known: fig97_small, fig97_medium, fig97_large\)" -cd_preset fig97_huge
+expect_fail "cd_preset needs a name" -cd_preset
+expect_fail "cd_preset fig97_small is a packing: it does not go with -cd_scene chain" -cd_scene chain -cd_preset fig97_small
+expect_fail "cd_packing_prep nosuch: compress, grow or auto" -cd_scene packing -cd_n 100 -cd_packing_prep nosuch
+expect_fail "cd_grow_momentum 2\.? must lie in \[0, 1\)" -cd_preset fig97_small -cd_grow_momentum 2
+expect_fail "cd_packing_load 0.5 must be >= 1" -cd_preset fig97_small -cd_packing_load 0.5
+expect_fail "narrower than 4 diameters" -cd_scene packing -cd_n 100 -cd_packing_prep grow -cd_lx 3
+expect_fail "cd_lx" -cd_preset fig97_small -cd_lx nan
+
+h=$("$SIM" -help 2>&1)
+for o in -cd_preset -cd_packing_prep -cd_lx -cd_grow_overlap -cd_grow_final_overlap -cd_grow_rate -cd_grow_momentum -cd_grow_passes \
+         -cd_packing_tol -cd_packing_sweeps -cd_packing_steps -cd_packing_load -cd_packing_wall_tol -cd_packing_save -cd_progress_interval; do
+  echo "$h" | grep -q -- "$o" || { echo "FAIL: -help does not list $o"; fail=1; }
+done
+echo "$h" | grep -q "fig97_medium" || { echo "FAIL: -help does not name the presets"; fail=1; }
+
+# Build the small preset once, with a progress line at every chance.
+"$SIM" -cd_preset fig97_small -cd_steps 0 -cd_packing_save "$T/small" -cd_progress_interval 0 > "$T/build.log" 2>&1 \
+  || { echo "FAIL: building fig97_small"; tail -5 "$T/build.log"; fail=1; }
+[ -s "$T/small.h5" ] && echo "ok: fig97_small written to small.h5" || { echo "FAIL: no small.h5"; fail=1; }
+grep -q "packing geometry: pass" "$T/build.log" && grep -q "packing relaxation: stage" "$T/build.log" \
+  && echo "ok: progress lines" || { echo "FAIL: no progress lines"; fail=1; }
+grep -q "packing (grow): done" "$T/build.log" || { echo "FAIL: no summary line"; fail=1; }
+grep -q "warning: packing relaxation stopped" "$T/build.log" && { echo "FAIL: the relaxation hit its cap"; fail=1; }
+# Quiet: no progress lines.
+"$SIM" -cd_preset fig97_small -cd_steps 0 -cd_quiet > "$T/quiet.log" 2>&1 || { echo "FAIL: quiet build"; fail=1; }
+grep -q "packing geometry\|packing relaxation" "$T/quiet.log" && { echo "FAIL: progress lines with -cd_quiet"; fail=1; } || echo "ok: -cd_quiet prints no progress"
+# Reuse: no rebuild, the first step converges at once from the stored impulses.
+"$SIM" -cd_preset fig97_small -cd_load "$T/small.h5" -cd_steps 1 -cd_summary "$T/reuse.json" > "$T/reuse.log" 2>&1 \
+  || { echo "FAIL: -cd_load of the preset"; tail -5 "$T/reuse.log"; fail=1; }
+grep -q "packing (grow)" "$T/reuse.log" && { echo "FAIL: -cd_load rebuilt the packing"; fail=1; }
+/usr/bin/python3 - "$T/reuse.json" <<'PY' || fail=1
+import json, sys
+d = json.load(open(sys.argv[1]))
+ok = d["particles"] == 500 and d["status_last"] == "converged" and d["sweeps_last"] <= 100 and d["max_penetration"] <= 1e-3
+print(("ok" if ok else "FAIL") + ": reused fig97_small: %d disks, first step %s in %d sweeps, error %.2e, overlap %.2e"
+      % (d["particles"], d["status_last"], d["sweeps_last"], d["error_last"], d["max_penetration"]))
+sys.exit(0 if ok else 1)
+PY
+rm -rf "$T"
+exit $fail
