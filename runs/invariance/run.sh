@@ -32,7 +32,7 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_
 #    (natural-map 1e-6) on one rank.
 snap=$work/relax$N
 if [ ! -f $snap.h5 ]; then
-  $sim -cd_scene packing -cd_n $N $prep -cd_prep_monitor -cd_steps 25 -cd_convergence natural -cd_tol 1e-6 -cd_max_sweeps $RELAX_SWEEPS \
+  $sim -cd_scene packing -cd_packing_prep compress -cd_n $N $prep -cd_prep_monitor -cd_steps 25 -cd_convergence natural -cd_tol 1e-6 -cd_max_sweeps $RELAX_SWEEPS \
        -cd_check_interval 20 -cd_output $snap -cd_summary $work/relax$N.json -cd_quiet > $work/relax$N.log
 fi
 if [ -f $work/relax$N.json ]; then cp $work/relax$N.json $out/relax.json; cp $work/relax$N.csv $out/relax.csv; grep "prep step" $work/relax$N.log > $out/relax_prep.txt || true; fi

@@ -610,7 +610,7 @@ PetscErrorCode PackingPresetFromCommandLine(SceneParams *sp)
   PetscFunctionBeginUser;
   std::string help = "Named scene of the thesis (9.5.1, Fig. 9.7), a packing built with -cd_packing_prep grow:";
   for (const Preset &p : kPresets) help += std::string(" ") + p.name + " (" + p.what + ");";
-  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Scene presets", "Scene");
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Scene preset options", "Scene");
   PetscCall(PetscOptionsString("-cd_preset", help.c_str(), "SceneBuild", name, name, sizeof(name), &set));
   PetscOptionsEnd();
   if (set) {
@@ -627,8 +627,8 @@ PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp)
   PetscFunctionBeginUser;
   PetscCall(PetscStrncpy(prep, sp->packing_prep.c_str(), sizeof(prep)));
   PetscCall(PetscStrncpy(save, sp->packing_save.c_str(), sizeof(save)));
-  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Packing preparation", "Scene");
-  PetscCall(PetscOptionsString("-cd_packing_prep", "Preparation of the packing scene: compress (the top wall compresses a loose placement until at rest), grow (affine compression with overlap projection, then a CD relaxation on every rank: minutes for 10^5-10^6 disks) or auto (grow from 4096 disks on)", "SceneBuild", prep, prep, sizeof(prep), &set));
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Packing preparation options", "Scene");
+  PetscCall(PetscOptionsString("-cd_packing_prep", "Preparation of the packing scene: compress (the top wall compresses a loose placement until at rest), grow (slab-wise compression with a heavy-ball overlap projection until just jammed, then a quasi-static CD relaxation on the distributed engine to an equilibrium under P; docs/performance.md) or auto (grow from 4096 disks on)", "SceneBuild", prep, prep, sizeof(prep), &set));
   PetscCall(NscdOptionsReal("-cd_lx", "Width Lx of packings (0: from -cd_aspect)", "SceneBuild", sp->lx, &sp->lx, &set));
   PetscCall(NscdOptionsReal("-cd_grow_overlap", "grow: largest overlap (diameters) while compressing", "SceneBuild", sp->grow_overlap, &sp->grow_overlap, &set));
   PetscCall(NscdOptionsReal("-cd_grow_final_overlap", "grow: largest overlap the geometry leaves to the CD relaxation", "SceneBuild", sp->grow_final_overlap, &sp->grow_final_overlap, &set));
