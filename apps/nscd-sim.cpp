@@ -74,7 +74,7 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
   PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
   PetscBool steady_set = PETSC_FALSE;
-  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift of nu and mu_eff over successive windows within their error) or fraction (after -cd_steady_fraction of the steps; the default when only -cd_steady_fraction is given)", "", o->steady, o->steady, sizeof(o->steady), &steady_set));
+  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift or trend of nu and mu_eff over successive windows within their error, and a steady part of at least 100 of their autocorrelation times) or fraction (after -cd_steady_fraction of the steps; the default when only -cd_steady_fraction is given)", "", o->steady, o->steady, sizeof(o->steady), &steady_set));
   PetscCall(NscdOptionsReal("-cd_steady_fraction", "With -cd_steady fraction: fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
   if (set && !steady_set) PetscCall(PetscStrncpy(o->steady, "fraction", sizeof(o->steady)));  // today's recipes keep their rule
   PetscCall(NscdOptionsInt("-cd_steady_windows", "Windows of the steady-state detector (-cd_steady auto)", "", o->steady_windows, &o->steady_windows, &set));
@@ -389,10 +389,10 @@ PetscErrorCode Run()
     JsonWriter m, stats, st;
     st.add("mode", ro.steady).add("reached", ss.reached).add("t_ss", ss.reached ? t_ss : NAN).add("t_start", t_run_start)
       .add("averages_from_time", t_ss).add("start_sample", (long long)start).add("window_samples", (long long)ss.window)
-      .add("samples_measured", (long long)avg.samples());
+      .add("samples_measured", (long long)avg.samples()).add("too_short", ss.too_short).add("tau_samples", ss.tau);
     if (!ss.reached)
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: no steady state detected (nu and mu_eff still drift over the %" PetscInt_FMT " windows): averages over the last half of the samples, from t = %g; run longer\n",
-                            ro.steady_windows, t_ss));
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: no steady state detected (%s): averages over the last half of the samples, from t = %g; run longer\n",
+                            ss.too_short ? "the steady part would span fewer than 100 autocorrelation times of nu or mu_eff" : "nu and mu_eff still drift over the windows", t_ss));
     else if (steady_auto && !ro.quiet)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "steady state from t_ss = %g (sample %ld of %ld; windows of %ld samples)\n", t_ss, start, avg.samples(), ss.window));
     const long n_used = avg.samples() - start;

@@ -234,3 +234,67 @@ TEST(TimeSeries, SteadyStateDetector)
   // Too short to tell.
   EXPECT_FALSE(detect_steady_state({std::vector<double>(20, 1.0)}).reached);
 }
+
+// Issue 15's doubt: the detector declared a 40-time-unit 511-disk run steady at t ~ 16
+// (and a 250-time-unit run at V = 0.03 steady at t = 25, while nu was still relaxing).
+TEST(TimeSeries, SteadyStateDetectorSlowDrift)
+{
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> N(0, 1);
+  auto ar1 = [&](long n, double phi, double sd) {
+    std::vector<double> x(n);
+    double v = 0;
+    for (long i = 0; i < n; ++i) x[i] = v = phi * v + sd * std::sqrt(1 - phi * phi) * N(rng);
+    return x;
+  };
+  // (d) A short run (200 samples, tau ~ 40 samples) on a slow relaxation (time 2000
+  // samples, ten runs long, amplitude one sigma): window means are too noisy to see it,
+  // so the run is too short to tell, whatever the noise happens to be.
+  for (int rep = 0; rep < 5; ++rep) {
+    const long n = 200;
+    std::vector<double> nu = ar1(n, 0.95, 0.002), mu = ar1(n, 0.9, 0.02);
+    for (long i = 0; i < n; ++i) nu[i] += 0.002 * std::exp(-i / 2000.0);
+    const SteadyState st = detect_steady_state({nu, mu});
+    EXPECT_FALSE(st.reached);
+    EXPECT_TRUE(st.too_short);
+    EXPECT_EQ(st.start, n / 2);
+    EXPECT_GT(st.tau, 2.0);  // (estimated from 100 samples: low, ~4, against the true ~20)
+  }
+  // The same process run 100 times longer is steady once the relaxation has decayed.
+  {
+    const long n = 20000;
+    std::vector<double> nu = ar1(n, 0.95, 0.002), mu = ar1(n, 0.9, 0.02);
+    for (long i = 0; i < n; ++i) nu[i] += 0.01 * std::exp(-i / 2000.0);
+    const SteadyState st = detect_steady_state({nu, mu});
+    EXPECT_TRUE(st.reached);
+    EXPECT_FALSE(st.too_short);
+    EXPECT_GE(st.start, 4000);   // 0.01 exp(-2) = 0.0014, several errors of a window mean
+    EXPECT_LE(st.start, 14000);
+  }
+  // (c) A slow linear drift, sigma (-1)^i + slope i (tau = 1/2, long-run variance sigma^2)
+  // with slope n^1.5 = 11.2 sigma: the window test (|a - b| = slope n / 2 against 3 sigma
+  // sqrt(1/w + 1/(n - w)) = 10 sigma / sqrt(n)) and the halves (slope n / 2 against
+  // 12 sigma / sqrt(n) / 2 ... = 6 sigma / sqrt(n)) let it through, the trend (slope n
+  // against 3 sqrt(12 sigma^2 / n) = 10.39 sigma / sqrt(n)) does not. From the second window
+  // on the drift left is (0.9)^1.5 11.2 = 9.6 sigma < 10.39 sigma: steady from there.
+  {
+    const long n = 10000;
+    const double sigma = 0.01, slope = 11.2 * sigma / std::pow((double)n, 1.5);
+    std::vector<double> x(n), flat(n);
+    for (long i = 0; i < n; ++i) { x[i] = sigma * (i % 2 ? -1 : 1) + slope * i; flat[i] = sigma * (i % 2 ? -1 : 1); }
+    const SteadyState st = detect_steady_state({x});
+    EXPECT_TRUE(st.reached);
+    EXPECT_EQ(st.start, n / 10);
+    EXPECT_NEAR(st.tau, 0.5, 1e-12);
+    const SteadyState f = detect_steady_state({flat});
+    EXPECT_TRUE(f.reached);
+    EXPECT_EQ(f.start, 0);
+  }
+  // min_taus is the knob: with 1 (about the issue-15 detector's leniency) the short run passes (a) - (c).
+  {
+    const long n = 200;
+    std::vector<double> nu(n, 0.8), mu(n);
+    for (long i = 0; i < n; ++i) mu[i] = 0.2 + 0.01 * (i % 2 ? -1 : 1);
+    EXPECT_TRUE(detect_steady_state({nu, mu}, 10, 3.0, 1.0).reached);
+  }
+}

@@ -147,7 +147,19 @@ Estimate ratio_block_average(const std::vector<double> &num, const std::vector<d
   return e;
 }
 
-SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, int windows, double z)
+namespace {
+// Least-squares slope of x[s, n) against the sample index (NaNs left out).
+double trend_slope(const std::vector<double> &x, std::size_t s, std::size_t n)
+{
+  double st = 0, sy = 0, stt = 0, sty = 0, m = 0;
+  for (std::size_t i = s; i < n; ++i)
+    if (std::isfinite(x[i])) { const double t = (double)i; st += t; sy += x[i]; stt += t * t; sty += t * x[i]; m += 1; }
+  const double den = m * stt - st * st;
+  return den > 0 ? (m * sty - st * sy) / den : 0;
+}
+} // namespace
+
+SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, int windows, double z, double min_taus)
 {
   SteadyState st;
   if (series.empty()) return st;
@@ -157,7 +169,7 @@ SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, 
   const std::size_t w = n / windows;
   st.window = (long)w;
   st.start = (long)(n / 2);
-  if (w < 4) return st;
+  if (w < 4) { st.too_short = true; return st; }
   // The noise of each series, sigma^2 2 tau (n times the variance of a mean of n), from
   // its last half with the linear trend removed (a drift must not count as noise).
   std::vector<double> lrv(series.size());
@@ -165,15 +177,17 @@ SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, 
     std::vector<double> t, y;
     for (std::size_t i = n / 2; i < n; ++i)
       if (std::isfinite(series[q][i])) { t.push_back((double)i); y.push_back(series[q][i]); }
-    if (y.size() < 8) return st;
+    if (y.size() < 8) { st.too_short = true; return st; }
     double st_ = 0, sy = 0, stt = 0, sty = 0;
     const double m = (double)y.size();
     for (std::size_t i = 0; i < y.size(); ++i) { st_ += t[i]; sy += y[i]; stt += t[i] * t[i]; sty += t[i] * y[i]; }
     const double den = m * stt - st_ * st_;
     const double slope = den > 0 ? (m * sty - st_ * sy) / den : 0, icpt = (sy - slope * st_) / m;
     for (std::size_t i = 0; i < y.size(); ++i) y[i] -= slope * t[i] + icpt;
-    const double tau = autocorrelation_time(y);
-    lrv[q] = variance(y) * 2 * (std::isfinite(tau) ? std::max(tau, 0.5) : 0.5);
+    double tau = autocorrelation_time(y);
+    tau = std::isfinite(tau) ? std::max(tau, 0.5) : 0.5;
+    lrv[q] = variance(y) * 2 * tau;
+    st.tau = std::max(st.tau, tau);
   }
   auto err2 = [&](std::size_t q, std::size_t len) { return len > 0 ? lrv[q] / len : INFINITY; };
   for (int j = 0; j + 2 <= windows; ++j) {
@@ -185,8 +199,16 @@ SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, 
       const double c = mean_of(x, s, s + h), d = mean_of(x, s + h, n);
       ok = std::abs(a - b) <= z * std::sqrt(err2(q, w) + err2(q, L - w)) &&
            std::abs(c - d) <= z * std::sqrt(err2(q, h) + err2(q, L - h));
+      // (c) no linear trend over [s, n): the fitted drift slope L against its error
+      // sqrt(12 sigma^2 2 tau / L) (a slow drift moves the halves' means by only a quarter
+      // of its total, the trend sees all of it).
+      if (ok) ok = std::abs(trend_slope(x, s, n)) * L <= z * std::sqrt(12 * lrv[q] / L);
     }
     if (ok) {
+      // (d) The steady part must span min_taus autocorrelation times: a run not much longer
+      // than its own correlations cannot show a drift slower than itself (issue 15: a
+      // 40-time-unit run was declared steady at t ~ 16).
+      if ((double)L < min_taus * st.tau) { st.too_short = true; return st; }
       st.reached = true;
       st.start = (long)s;
       return st;

@@ -234,16 +234,21 @@ Estimate ratio_block_average(const std::vector<double> &num, const std::vector<d
 // Steady state of a run from its series (e.g. nu and mu_eff): the series are cut into
 // `windows` windows of w samples; the steady part starts at the first window start s
 // at which, for every series, (a) the mean of the window [s, s + w) agrees with the mean
-// of the rest [s + w, n) and (b) the two halves of [s, n) agree, each within z standard
-// errors (errors sigma sqrt(2 tau / length), sigma and tau of [s, n)): no drift across
-// successive windows within the error. At least two windows remain.
+// of the rest [s + w, n), (b) the two halves of [s, n) agree and (c) the least-squares
+// drift over [s, n) (slope times length) is zero, each within z standard errors (errors
+// from sigma^2 2 tau, sigma and tau of the detrended last half): no drift across
+// successive windows within the error. At least two windows remain. (d) The steady part
+// [s, n) must also span min_taus autocorrelation times (the largest tau of the series),
+// else the run is too short to tell (too_short, not reached).
 struct SteadyState {
   bool reached = false;
-  long start = 0;   // first steady sample (reached), else n / 2
-  long window = 0;  // w
+  bool too_short = false;  // not reached because the run is too short for its correlations
+  long start = 0;          // first steady sample (reached), else n / 2
+  long window = 0;         // w
+  double tau = 0;          // largest autocorrelation time of the series (samples)
 };
 SteadyState detect_steady_state(const std::vector<std::vector<double>> &series, int windows = 10,
-                                double z = 3.0);
+                                double z = 3.0, double min_taus = 100.0);
 
 // Time averages of a shear run, every sample counted. Scalars are kept per sample
 // (named series, NaN = missing); the wall forces as sums over the horizontal walls for
