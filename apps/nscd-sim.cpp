@@ -74,7 +74,7 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
   PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
   PetscBool steady_set = PETSC_FALSE;
-  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift or trend of nu and mu_eff over successive windows within their error, and a steady part of at least 100 of their autocorrelation times) or fraction (after -cd_steady_fraction of the steps; the default when only -cd_steady_fraction is given)", "", o->steady, o->steady, sizeof(o->steady), &steady_set));
+  PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift or trend of nu, mu_eff and I_bulk over successive windows within their error, and a steady part of at least 100 of their autocorrelation times) or fraction (after -cd_steady_fraction of the steps; the default when only -cd_steady_fraction is given)", "", o->steady, o->steady, sizeof(o->steady), &steady_set));
   PetscCall(NscdOptionsReal("-cd_steady_fraction", "With -cd_steady fraction: fraction of the run before time averages start", "", o->steady_fraction, &o->steady_fraction, &set));
   if (set && !steady_set) PetscCall(PetscStrncpy(o->steady, "fraction", sizeof(o->steady)));  // today's recipes keep their rule
   PetscCall(NscdOptionsInt("-cd_steady_windows", "Windows of the steady-state detector (-cd_steady auto)", "", o->steady_windows, &o->steady_windows, &set));
@@ -379,11 +379,13 @@ PetscErrorCode Run()
     js.add("partition", d);
   }
   if (avg.samples() > 0) {
-    // The steady part: detected (no drift of nu and mu_eff over successive windows within
+    // The steady part: detected (no drift of nu, mu_eff and I_bulk over successive windows within
     // their error) or, with -cd_steady fraction, every sample kept.
     SteadyState ss;
     ss.reached = true;
-    if (steady_auto) ss = detect_steady_state({avg.series("solid_fraction"), avg.series("mu_eff_stress")}, (int)ro.steady_windows);
+    if (steady_auto)
+      ss = detect_steady_state({avg.series("solid_fraction"), avg.series("mu_eff_stress"), avg.series("inertial_number")},
+                               (int)ro.steady_windows);
     const long start = ss.start;
     const double t_ss = avg.time()[std::min<long>(start, avg.samples() - 1)];
     JsonWriter m, stats, st;
@@ -392,7 +394,7 @@ PetscErrorCode Run()
       .add("samples_measured", (long long)avg.samples()).add("too_short", ss.too_short).add("tau_samples", ss.tau);
     if (!ss.reached)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "nscd-sim: WARNING: no steady state detected (%s): averages over the last half of the samples, from t = %g; run longer\n",
-                            ss.too_short ? "the steady part would span fewer than 100 autocorrelation times of nu or mu_eff" : "nu and mu_eff still drift over the windows", t_ss));
+                            ss.too_short ? "the steady part would span fewer than 100 autocorrelation times of nu, mu_eff or I_bulk" : "nu, mu_eff or I_bulk still drift over the windows", t_ss));
     else if (steady_auto && !ro.quiet)
       PetscCall(PetscPrintf(PETSC_COMM_WORLD, "steady state from t_ss = %g (sample %ld of %ld; windows of %ld samples)\n", t_ss, start, avg.samples(), ss.window));
     const long n_used = avg.samples() - start;
