@@ -135,9 +135,13 @@ def halves(x, ratio_den=None):
 def analyse(s, name, a, ch):
     V = float(name[1:].replace("lin", ""))
     t = a["time"]
-    series = [a["solid_fraction"], a["mu_eff_stress"]]
+    # the detector of nscd-sim -cd_steady auto: nu, mu_eff (5.6) and I_bulk, strict; for
+    # comparison the issue-15 one (nu and mu_eff, tests (a) and (b) only) and the strict one
+    # on nu and mu_eff alone
+    series = [a["solid_fraction"], a["mu_eff_stress"], a["inertial_number"]]
     st = ts.detect_steady_state(series, strict=True)
-    old = ts.detect_steady_state(series, strict=False)
+    old = ts.detect_steady_state(series[:2], strict=False)
+    st2 = ts.detect_steady_state(series[:2], strict=True)
     start = st["start"]
     tss = float(t[start] - 1.0) if len(t) else math.nan      # block ends at t[i]: it starts 1 earlier
     sl = slice(start, None)
@@ -145,6 +149,7 @@ def analyse(s, name, a, ch):
              t_total=float(t[-1]) if len(t) else 0.0, shear_distance=float(2 * V * t[-1]) if len(t) else 0.0,
              steady=st["reached"], steady_reason=st["reason"], t_ss=tss if st["reached"] else math.nan,
              t_ss_issue15=float(t[old["start"]] - 1.0) if old["reached"] else math.nan,
+             t_ss_strict_nu_mu=float(t[st2["start"]] - 1.0) if st2["reached"] else math.nan,
              t_avg_from=tss, t_avg_to=float(t[-1]), tau_detector=st["tau"])
     for key, col in [("I_bulk", "inertial_number"), ("I_boundary", "inertial_number_boundary"),
                      ("mu_stress", "mu_eff_stress"), ("nu", "solid_fraction"), ("Ly", "Ly")]:
@@ -179,7 +184,7 @@ def analyse(s, name, a, ch):
     p["I_prof_boundary"], p["I_prof_boundary_err"] = wmean([q[2] for q in Ip], [q[3] for q in Ip], w)
     p["profile_chunks"] = len(use)
     p["profile_t_from"] = float(use[0]["t_begin"])
-    cpu = sum(c["cpu_seconds"] or 0 for c in chunks)
+    cpu = sum(c["cpu_seconds"] for c in chunks if c["cpu_seconds"] is not None and np.isfinite(c["cpu_seconds"]))
     p["cpu_minutes"] = cpu / 60
     p["t_per_cpu_minute"] = p["t_total"] / (cpu / 60) if cpu > 0 else math.nan
     p["sweeps_per_step"] = sum(c["sweeps_total"] for c in chunks) / max(1, sum(c["steps"] for c in chunks))
@@ -187,6 +192,14 @@ def analyse(s, name, a, ch):
     p["git_rev_runs"] = ",".join(sorted(set(str(c["git_rev"]) for c in chunks)))
     # profiles: sample-weighted over the chunks used, on the fixed stripe grid
     prof = {}
+    # stripes inside the cell in at least 90% of the samples (the top ones are above the
+    # momentary wall part of the time)
+    L = max(len(c["profiles"]["stripe_samples"] or []) for c in use)
+    inside = np.zeros(L)
+    for c in use:
+        ss = np.array(c["profiles"]["stripe_samples"], float)
+        inside[:len(ss)] += ss
+    prof["inside"] = inside >= 0.9 * sum(c["samples"] for c in use)
     for k in ("stripe_y", "velocity_profile", "solid_fraction_profile", "sigma_yy_profile", "sigma_xy_profile"):
         L = max(len(c["profiles"][k] or []) for c in use)
         acc, wt = np.zeros(L), np.zeros(L)
@@ -215,6 +228,49 @@ def fit_nu(I, nu, err):
     cov = np.linalg.inv(A.T @ A)
     chi2 = float(np.sum(((nu - (coef[0] - coef[1] * I)) / err) ** 2))
     return coef, np.sqrt(np.diag(cov)), chi2, len(I) - 2
+
+
+def write_table(points, fits):
+    f = lambda x, e, d=3: ("%.*f +- %.*f" % (d, x, d, e)) if np.isfinite(e) else ("%.*f" % (d, x))
+    g = lambda x, e: ("%.2g +- %.1g" % (x, e)) if np.isfinite(e) else ("%.2g" % x)
+    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | t_ss (issue 15) | halves agree | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
+         "| --- " * 17 + "|"]
+    for p in points:
+        L.append("| %d | %g | %s | %.0f | %.0f | %s | %s | %s | %s | %s | %.2g | %s | %s | %s | %s | %s | %.1f |" % (
+            p["set"], p["V"], p["start"], p["t_total"], p["shear_distance"],
+            ("%.0f" % p["t_ss"]) if p["steady"] else "not steady",
+            ("%.0f" % p["t_ss_issue15"]) if np.isfinite(p["t_ss_issue15"]) else "-",
+            ("yes" if p["converged"] else "no") if p["steady"] else "-",
+            g(p["I_prof"], p["I_prof_err"]), g(p["I_bulk"], p["I_bulk_err"]), p["I_prof_boundary"],
+            f(p["mu_stress"], p["mu_stress_err"]), f(p["mu_wall"], p["mu_wall_err"]), f(p["nu"], p["nu_err"], 4),
+            f(p["nu_bulk"], p["nu_bulk_err"], 4), f(p["Z"], p["Z_err"], 2), p["cpu_minutes"]))
+    L.append("")
+    for s_, F in sorted(fits.items()):
+        L.append("Fit, set %d, over the %d steady points with I > 2 errors (V = %s):" % (s_, F["points"], ", ".join("%g" % v for v in F["V"])))
+        L.append("")
+        for key, lab in (("mu_stress", "mu_eff 5.6"), ("mu_wall", "mu_eff 5.7")):
+            q = F[key]
+            if "mu0" in q:
+                L.append("* %s = mu_0 + A I^B: mu_0 = %.4f +- %.4f, A = %.3f +- %.3f, B = %.3f +- %.3f (chi2 %.1f for %d dof)" %
+                         (lab, q["mu0"], q["mu0_err"], q["A"], q["A_err"], q["B"], q["B_err"], q["chi2"], q["dof"]))
+            else:
+                L.append("* %s: fit failed (%s)" % (lab, q.get("error")))
+        for key, lab in (("nu_bulk", "nu (bulk)"), ("nu", "nu (cell)")):
+            q = F[key]
+            L.append("* %s = nu_0 - b I: nu_0 = %.4f +- %.4f, b = %.3f +- %.3f (chi2 %.1f for %d dof)" %
+                     (lab, q["nu0"], q["nu0_err"], q["b"], q["b_err"], q["chi2"], q["dof"]))
+        L.append("")
+    if not fits:
+        L.append("No fit yet: fewer than 4 steady points with a resolved I in every set.")
+        L.append("")
+    txt = "\n".join(L)
+    open(os.path.join(HERE, "table.md"), "w").write(txt)
+    doc = os.path.join(ROOT, "docs", "results.md")
+    d = open(doc).read()
+    a, b = "<!-- rheology-table: generated by runs/rheology/gather.py -->", "<!-- end rheology-table -->"
+    if a in d and b in d:
+        d = d[:d.index(a) + len(a)] + "\n" + txt + "\n" + d[d.index(b):]
+        open(doc, "w").write(d)
 
 
 # ------------------------------------------------------------------ main
@@ -249,10 +305,10 @@ def main():
     fits = {}
     for s in SETS:
         P = [p for p in points if p["set"] == s and p["start"] == "ramp" and p["steady"]
-             and np.isfinite(p["mu_stress_err"]) and p["I_bulk"] > 0]
+             and np.isfinite(p["mu_stress_err"]) and p["I_prof"] > 2 * p["I_prof_err"]]
         if len(P) < 4:
             continue
-        I = np.array([p["I_bulk"] for p in P])
+        I = np.array([p["I_prof"] for p in P])
         out = {"points": len(P), "V": [p["V"] for p in P]}
         for key in ("mu_stress", "mu_wall"):
             mu = np.array([p[key] for p in P])
@@ -279,7 +335,7 @@ def main():
             P = [p for p in points if p["set"] == s and p["start"] == "ramp"]
             for p in P:
                 face = col[s] if p["converged"] else ("white" if p["steady"] else "none")
-                a_.errorbar(p["I_bulk"], p[key], xerr=p["I_bulk_err"], yerr=p[key + "_err"], fmt=mk[s], color=col[s],
+                a_.errorbar(max(p["I_prof"], 1e-5), p[key], xerr=p["I_prof_err"], yerr=p[key + "_err"], fmt=mk[s], color=col[s],
                             mfc=face, ms=6, capsize=2, alpha=1.0 if p["steady"] else 0.5)
             a_.plot([], [], mk[s], color=col[s], label="set %d (n = %d)" % (s, SETS[s]["n"]))
             if s in fits and "mu0" in fits[s].get(key, {}):
@@ -290,7 +346,7 @@ def main():
                         (F["mu0"], F["mu0_err"], F["A"], F["A_err"], F["B"], F["B_err"]))
     for a_, t in zip(ax, [r"$\mu_{eff}$ Eq. 5.6 (bulk stress, $h<y<L_y-h$)", r"$\mu_{eff}$ Eq. 5.7 (wall forces)"]):
         a_.set_xscale("log")
-        a_.set_xlabel(r"$I_{bulk} = \dot\gamma\sqrt{m/P}$")
+        a_.set_xlabel(r"$I = \dot\gamma\sqrt{m/P}$, $\dot\gamma$ of the time-averaged bulk profile")
         a_.set_title(t, fontsize=10)
         a_.grid(alpha=0.3)
         a_.legend(fontsize=7)
@@ -305,18 +361,18 @@ def main():
         for key, a_ in (("nu_bulk", ax[0]), ("nu", ax[1])):
             for p in [p for p in points if p["set"] == s and p["start"] == "ramp"]:
                 face = col[s] if p["converged"] else ("white" if p["steady"] else "none")
-                a_.errorbar(p["I_bulk"], p[key], xerr=p["I_bulk_err"], yerr=p[key + "_err"], fmt=mk[s], color=col[s],
+                a_.errorbar(max(p["I_prof"], 1e-5), p[key], xerr=p["I_prof_err"], yerr=p[key + "_err"], fmt=mk[s], color=col[s],
                             mfc=face, ms=6, capsize=2, alpha=1.0 if p["steady"] else 0.5)
             a_.plot([], [], mk[s], color=col[s], label="set %d" % s)
             if s in fits:
                 F = fits[s][key]
-                x = np.linspace(0, max(p["I_bulk"] for p in points if p["set"] == s), 50)
+                x = np.linspace(0, max(p["I_prof"] for p in points if p["set"] == s), 50)
                 a_.plot(x, F["nu0"] - F["b"] * x, "-", color=col[s], lw=1,
                         label=r"fit $\nu_0$=%.4f$\pm$%.4f b=%.3f$\pm$%.3f" % (F["nu0"], F["nu0_err"], F["b"], F["b_err"]))
     ax[0].set_title(r"$\nu$ in the bulk $h<y<L_y-h$ (chunk means after $t_{ss}$)", fontsize=10)
     ax[1].set_title(r"$\nu$ of the whole cell", fontsize=10)
     for a_ in ax:
-        a_.set_xlabel(r"$I_{bulk}$")
+        a_.set_xlabel(r"$I$ (time-averaged bulk profile)")
         a_.grid(alpha=0.3)
         a_.legend(fontsize=7)
     fig.tight_layout()
@@ -332,10 +388,10 @@ def main():
         for i, k in enumerate(keys_):
             pr = profs[k]
             p = [q for q in points if q["set"] == s and ("V" + ("%g" % q["V"]) + ("lin" if q["start"] == "linear" else "")) == k[1]][0]
-            y = pr["stripe_y"]
+            y = np.where(pr["inside"][:len(pr["stripe_y"])], pr["stripe_y"], np.nan)
             c = cm(i / max(1, len(keys_) - 1))
             ls = "--" if k[1].endswith("lin") else "-"
-            lab = "%s%s" % (k[1], "" if p["steady"] else " (not steady)")
+            lab = "%s I=%.2g%s" % (k[1], p["I_prof"], "" if p["steady"] else " (not steady)")
             ax[0].plot(pr["velocity_profile"] / p["V"], y, ls, color=c, label=lab)
             ax[1].plot(pr["solid_fraction_profile"], y, ls, color=c)
             ax[2].plot(-pr["sigma_yy_profile"], y, ls, color=c)
@@ -375,6 +431,7 @@ def main():
         fig.tight_layout()
         fig.savefig(os.path.join(HERE, "series_set%d.png" % s), dpi=80)
         plt.close(fig)
+    write_table(points, fits)
     for p in points:
         print("set %d %-7s %-6s t %6.0f steady %-5s t_ss %6.0f (issue15 %6.0f) I %.3g+-%.2g Iprof %.3g+-%.2g Ibd %.3g mu %.4f+-%.4f / %.4f+-%.4f nu %.4f+-%.4f Z %.3f conv %s %s" % (
             p["set"], "%g" % p["V"], p["start"], p["t_total"], p["steady"], p["t_ss"], p["t_ss_issue15"], p["I_bulk"], p["I_bulk_err"], p["I_prof"], p["I_prof_err"], p["I_prof_boundary"],
