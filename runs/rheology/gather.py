@@ -119,6 +119,8 @@ def wmean(vals, errs, w):
     m = float(np.sum(w * vals) / np.sum(w))
     if len(vals) >= 3:
         return m, float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
+    if not np.isfinite(errs).any():
+        return m, math.nan
     return m, float(np.sqrt(np.nansum((w * errs) ** 2)) / np.sum(w))
 
 def halves(x, ratio_den=None):
@@ -182,6 +184,16 @@ def analyse(s, name, a, ch):
     Ip = [profile_I(c) for c in use]
     p["I_prof"], p["I_prof_err"] = wmean([q[0] for q in Ip], [q[1] for q in Ip], w)
     p["I_prof_boundary"], p["I_prof_boundary_err"] = wmean([q[2] for q in Ip], [q[3] for q in Ip], w)
+    # Eq. 5.6 as a ratio of time averages: -sum sigma_xy / sum sigma_yy over the bulk
+    # stripes of the chunk profiles (nscd-sim's mu_eff_stress is the mean of per-sample ratios)
+    def mu_tavg(c):
+        pr = c["profiles"]
+        y = np.array(pr["stripe_y"], float)
+        sxy, syy = np.array(pr["sigma_xy_profile"], float), np.array(pr["sigma_yy_profile"], float)
+        m = np.isfinite(y) & np.isfinite(sxy) & np.isfinite(syy) & (y >= c["bulk_margin"]) & (y <= c["Ly_mean"] - c["bulk_margin"])
+        return float(-sxy[m].sum() / syy[m].sum()) if m.any() else math.nan
+    mt = [mu_tavg(c) for c in use]
+    p["mu_stress_tavg"], p["mu_stress_tavg_err"] = wmean(mt, [math.nan] * len(mt), w)
     p["profile_chunks"] = len(use)
     p["profile_t_from"] = float(use[0]["t_begin"])
     cpu = sum(c["cpu_seconds"] for c in chunks if c["cpu_seconds"] is not None and np.isfinite(c["cpu_seconds"]))
@@ -233,16 +245,16 @@ def fit_nu(I, nu, err):
 def write_table(points, fits):
     f = lambda x, e, d=3: ("%.*f +- %.*f" % (d, x, d, e)) if np.isfinite(e) else ("%.*f" % (d, x))
     g = lambda x, e: ("%.2g +- %.1g" % (x, e)) if np.isfinite(e) else ("%.2g" % x)
-    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | t_ss (issue 15) | halves agree | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
-         "| --- " * 17 + "|"]
+    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | t_ss (issue 15) | halves agree | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.6, ratio of time averages | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
+         "| --- " * 18 + "|"]
     for p in points:
-        L.append("| %d | %g | %s | %.0f | %.0f | %s | %s | %s | %s | %s | %.2g | %s | %s | %s | %s | %s | %.1f |" % (
+        L.append("| %d | %g | %s | %.0f | %.0f | %s | %s | %s | %s | %s | %.2g | %s | %s | %s | %s | %s | %s | %.1f |" % (
             p["set"], p["V"], p["start"], p["t_total"], p["shear_distance"],
             ("%.0f" % p["t_ss"]) if p["steady"] else "not steady",
             ("%.0f" % p["t_ss_issue15"]) if np.isfinite(p["t_ss_issue15"]) else "-",
             ("yes" if p["converged"] else "no") if p["steady"] else "-",
             g(p["I_prof"], p["I_prof_err"]), g(p["I_bulk"], p["I_bulk_err"]), p["I_prof_boundary"],
-            f(p["mu_stress"], p["mu_stress_err"]), f(p["mu_wall"], p["mu_wall_err"]), f(p["nu"], p["nu_err"], 4),
+            f(p["mu_stress"], p["mu_stress_err"]), f(p["mu_stress_tavg"], p["mu_stress_tavg_err"]), f(p["mu_wall"], p["mu_wall_err"]), f(p["nu"], p["nu_err"], 4),
             f(p["nu_bulk"], p["nu_bulk_err"], 4), f(p["Z"], p["Z_err"], 2), p["cpu_minutes"]))
     L.append("")
     for s_, F in sorted(fits.items()):
