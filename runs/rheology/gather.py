@@ -111,7 +111,7 @@ def profile_I(c):
     gb, eb = slope(h, Ly - h)
     g0, e0 = slope(0, h)
     g1, e1 = slope(Ly - h, Ly)
-    return abs(gb) * k, eb * k, 0.5 * (abs(g0) + abs(g1)) * k, 0.5 * math.hypot(e0, e1) * k
+    return gb * k, eb * k, 0.5 * (abs(g0) + abs(g1)) * k, 0.5 * math.hypot(e0, e1) * k   # bulk: signed
 
 
 def wmean(vals, errs, w):
@@ -144,15 +144,18 @@ def analyse(s, name, a, ch):
     st = ts.detect_steady_state(series, strict=True)
     old = ts.detect_steady_state(series[:2], strict=False)
     st2 = ts.detect_steady_state(series[:2], strict=True)
-    start = st["start"]
-    tss = float(t[start] - 1.0) if len(t) else math.nan      # block ends at t[i]: it starts 1 earlier
+    # averages from t_ss, but never from the first detector window (a transient shorter than
+    # a window can pass the window tests: t_ss = 0 at V = 0.7 after 1750 time units)
+    start = max(st["start"], st["window"]) if st["reached"] else st["start"]
+    tss = float(t[st["start"]] - 1.0) if len(t) else math.nan      # block ends at t[i]: it starts 1 earlier
+    t_from = float(t[start] - 1.0) if len(t) else math.nan
     sl = slice(start, None)
     p = dict(set=s, n=SETS[s]["n"], V=V, start="linear" if name.endswith("lin") else "ramp",
              t_total=float(t[-1]) if len(t) else 0.0, shear_distance=float(2 * V * t[-1]) if len(t) else 0.0,
              steady=st["reached"], steady_reason=st["reason"], t_ss=tss if st["reached"] else math.nan,
              t_ss_issue15=float(t[old["start"]] - 1.0) if old["reached"] else math.nan,
              t_ss_strict_nu_mu=float(t[st2["start"]] - 1.0) if st2["reached"] else math.nan,
-             t_avg_from=tss, t_avg_to=float(t[-1]), tau_detector=st["tau"])
+             t_avg_from=t_from, t_avg_to=float(t[-1]), tau_detector=st["tau"])
     for key, col in [("I_bulk", "inertial_number"), ("I_boundary", "inertial_number_boundary"),
                      ("mu_stress", "mu_eff_stress"), ("nu", "solid_fraction"), ("Ly", "Ly")]:
         e = ts.block_average(a[col][sl])
@@ -169,7 +172,7 @@ def analyse(s, name, a, ch):
     p["converged"] = bool(conv and st["reached"])
     # Z, nu_bulk and the profiles: chunk averages over the chunks mostly after t_ss
     chunks = ch["chunks"]
-    use = [c for c in chunks if c["t_begin"] is not None and (c["t_begin"] + c["t_end"]) / 2 >= tss]
+    use = [c for c in chunks if c["t_begin"] is not None and (c["t_begin"] + c["t_end"]) / 2 >= t_from]
     if not use:
         use = chunks[-1:]
     w = np.array([c["samples"] for c in use], float)
@@ -183,6 +186,7 @@ def analyse(s, name, a, ch):
             p[key + "_err"] = float(np.sqrt(np.nansum((w * ee) ** 2)) / np.sum(w))
     Ip = [profile_I(c) for c in use]
     p["I_prof"], p["I_prof_err"] = wmean([q[0] for q in Ip], [q[1] for q in Ip], w)
+    p["I_prof"] = abs(p["I_prof"])     # |mean slope|: no noise floor from |.| of each chunk
     p["I_prof_boundary"], p["I_prof_boundary_err"] = wmean([q[2] for q in Ip], [q[3] for q in Ip], w)
     # Eq. 5.6 as a ratio of time averages: -sum sigma_xy / sum sigma_yy over the bulk
     # stripes of the chunk profiles (nscd-sim's mu_eff_stress is the mean of per-sample ratios)
@@ -245,12 +249,12 @@ def fit_nu(I, nu, err):
 def write_table(points, fits):
     f = lambda x, e, d=3: ("%.*f +- %.*f" % (d, x, d, e)) if np.isfinite(e) else ("%.*f" % (d, x))
     g = lambda x, e: ("%.2g +- %.1g" % (x, e)) if np.isfinite(e) else ("%.2g" % x)
-    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | t_ss (issue 15) | halves agree | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.6, ratio of time averages | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
-         "| --- " * 18 + "|"]
+    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | averages over | t_ss (issue 15) | halves agree | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.6, ratio of time averages | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
+         "| --- " * 19 + "|"]
     for p in points:
-        L.append("| %d | %g | %s | %.0f | %.0f | %s | %s | %s | %s | %s | %.2g | %s | %s | %s | %s | %s | %s | %.1f |" % (
+        L.append("| %d | %g | %s | %.0f | %.0f | %s | %.0f-%.0f | %s | %s | %s | %s | %.2g | %s | %s | %s | %s | %s | %s | %.1f |" % (
             p["set"], p["V"], p["start"], p["t_total"], p["shear_distance"],
-            ("%.0f" % p["t_ss"]) if p["steady"] else "not steady",
+            ("%.0f" % p["t_ss"]) if p["steady"] else "not steady", p["t_avg_from"], p["t_avg_to"],
             ("%.0f" % p["t_ss_issue15"]) if np.isfinite(p["t_ss_issue15"]) else "-",
             ("yes" if p["converged"] else "no") if p["steady"] else "-",
             g(p["I_prof"], p["I_prof_err"]), g(p["I_bulk"], p["I_bulk_err"]), p["I_prof_boundary"],
