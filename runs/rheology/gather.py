@@ -261,8 +261,11 @@ def write_table(points, fits):
             f(p["mu_stress"], p["mu_stress_err"]), f(p["mu_stress_tavg"], p["mu_stress_tavg_err"]), f(p["mu_wall"], p["mu_wall_err"]), f(p["nu"], p["nu_err"], 4),
             f(p["nu_bulk"], p["nu_bulk_err"], 4), f(p["Z"], p["Z_err"], 2), p["cpu_minutes"]))
     L.append("")
-    for s_, F in sorted(fits.items()):
-        L.append("Fit, set %d, over the %d steady points with I > 2 errors (V = %s):" % (s_, F["points"], ", ".join("%g" % v for v in F["V"])))
+    for _, F in sorted(fits.items()):
+        L.append("Fit, set %d, %s: %d points (V = %s)%s; parameter errors scaled by sqrt(chi2 / dof) where that exceeds 1:" % (
+            F["set"], F["kind"], F["points"], ", ".join("%g" % v for v in F["V"]),
+            " steady, I resolved" if F["kind"] == "steady" else
+            " with I > 1e-3 resolved, steady or not (not steady: averages over the last half, errors without the drift)"))
         L.append("")
         for key, lab in (("mu_stress", "mu_eff 5.6"), ("mu_wall", "mu_eff 5.7")):
             q = F[key]
@@ -276,8 +279,11 @@ def write_table(points, fits):
             L.append("* %s = nu_0 - b I: nu_0 = %.4f +- %.4f, b = %.3f +- %.3f (chi2 %.1f for %d dof)" %
                      (lab, q["nu0"], q["nu0_err"], q["b"], q["b_err"], q["chi2"], q["dof"]))
         L.append("")
+    if not any(F["kind"] == "steady" for F in fits.values()):
+        L.append("No steady fit yet: fewer than 4 steady points with a resolved I in every set.")
+        L.append("")
     if not fits:
-        L.append("No fit yet: fewer than 4 steady points with a resolved I in every set.")
+        L.append("No fit yet: fewer than 4 points with a resolved I in every set.")
         L.append("")
     txt = "\n".join(L)
     open(os.path.join(HERE, "table.md"), "w").write(txt)
@@ -317,30 +323,34 @@ def main():
         for p in points:
             p["git_rev_gather"] = rev
             f.write(",".join(("%.6g" % p[k]) if isinstance(p[k], float) else str(p[k]) for k in keys) + "\n")
-    # fits over the steady ramp points of each set
+    # fits per set: over the steady points ("steady", when there are 4), and "provisional"
+    # over every flowing point (I resolved, > 1e-3), steady or not (then last-half averages)
     fits = {}
     for s in SETS:
-        P = [p for p in points if p["set"] == s and p["start"] == "ramp" and p["steady"]
-             and np.isfinite(p["mu_stress_err"]) and p["I_prof"] > 2 * p["I_prof_err"]]
-        if len(P) < 4:
-            continue
-        I = np.array([p["I_prof"] for p in P])
-        out = {"points": len(P), "V": [p["V"] for p in P]}
-        for key in ("mu_stress", "mu_wall"):
-            mu = np.array([p[key] for p in P])
-            er = np.array([max(p[key + "_err"], 1e-4) for p in P])
-            try:
-                popt, perr, chi2, dof = fit_mu(I, mu, er)
-                out[key] = dict(mu0=popt[0], A=popt[1], B=popt[2], mu0_err=perr[0], A_err=perr[1], B_err=perr[2],
-                                chi2=chi2, dof=dof)
-            except Exception as ex:
-                out[key] = dict(error=str(ex))
-        for key in ("nu_bulk", "nu"):
-            nu = np.array([p[key] for p in P])
-            er = np.array([max(p[key + "_err"], 1e-5) for p in P])
-            coef, cerr, chi2, dof = fit_nu(I, nu, er)
-            out[key] = dict(nu0=coef[0], b=coef[1], nu0_err=cerr[0], b_err=cerr[1], chi2=chi2, dof=dof)
-        fits[s] = out
+        for kind in ("steady", "provisional"):
+            P = [p for p in points if p["set"] == s and p["start"] == "ramp" and np.isfinite(p["mu_stress_err"])
+                 and p["I_prof"] > 2 * p["I_prof_err"] and (p["steady"] if kind == "steady" else p["I_prof"] >= 1e-3)]
+            if len(P) < 4:
+                continue
+            I = np.array([p["I_prof"] for p in P])
+            out = {"set": s, "kind": kind, "points": len(P), "V": [p["V"] for p in P]}
+            for key in ("mu_stress", "mu_wall"):
+                mu = np.array([p[key] for p in P])
+                er = np.array([max(p[key + "_err"], 1e-4) for p in P])
+                try:
+                    popt, perr, chi2, dof = fit_mu(I, mu, er)
+                    sc = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
+                    out[key] = dict(mu0=popt[0], A=popt[1], B=popt[2], mu0_err=sc * perr[0], A_err=sc * perr[1],
+                                    B_err=sc * perr[2], chi2=chi2, dof=dof)
+                except Exception as ex:
+                    out[key] = dict(error=str(ex))
+            for key in ("nu_bulk", "nu"):
+                nu = np.array([p[key] for p in P])
+                er = np.array([max(p[key + "_err"], 1e-5) for p in P])
+                coef, cerr, chi2, dof = fit_nu(I, nu, er)
+                sc = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
+                out[key] = dict(nu0=coef[0], b=coef[1], nu0_err=sc * cerr[0], b_err=sc * cerr[1], chi2=chi2, dof=dof)
+            fits["set%d_%s" % (s, kind)] = out
     json.dump(fits, open(os.path.join(HERE, "fits.json"), "w"), indent=1, default=float)
     # ---- figures
     mk = {1: "o", 2: "s", 4: "^"}
@@ -348,18 +358,20 @@ def main():
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
     for s in SETS:
         for key, a_, fill in (("mu_stress", ax[0], True), ("mu_wall", ax[1], True)):
-            P = [p for p in points if p["set"] == s and p["start"] == "ramp"]
+            P = [p for p in points if p["set"] == s and p["start"] == "ramp" and p["t_total"] >= 200]   # (not a 40-unit chunk)
             for p in P:
                 face = col[s] if p["converged"] else ("white" if p["steady"] else "none")
                 a_.errorbar(max(p["I_prof"], 1e-5), p[key], xerr=p["I_prof_err"], yerr=p[key + "_err"], fmt=mk[s], color=col[s],
                             mfc=face, ms=6, capsize=2, alpha=1.0 if p["steady"] else 0.5)
             a_.plot([], [], mk[s], color=col[s], label="set %d (n = %d)" % (s, SETS[s]["n"]))
-            if s in fits and "mu0" in fits[s].get(key, {}):
-                F = fits[s][key]
-                x = np.logspace(-4, 0, 200)
-                a_.plot(x, F["mu0"] + F["A"] * x ** F["B"], "-", color=col[s], lw=1,
-                        label=r"fit $\mu_0$=%.3f$\pm$%.3f A=%.2f$\pm$%.2f B=%.2f$\pm$%.2f" %
-                        (F["mu0"], F["mu0_err"], F["A"], F["A_err"], F["B"], F["B_err"]))
+            for kind, ls in (("steady", "-"), ("provisional", "--")):
+                FF = fits.get("set%d_%s" % (s, kind))
+                if FF and "mu0" in FF.get(key, {}):
+                    F = FF[key]
+                    x = np.logspace(-3, math.log10(0.3), 200)
+                    a_.plot(x, F["mu0"] + F["A"] * x ** F["B"], ls, color=col[s], lw=1,
+                            label=r"%s fit $\mu_0$=%.3f$\pm$%.3f A=%.2f$\pm$%.2f B=%.2f$\pm$%.2f" %
+                            (kind, F["mu0"], F["mu0_err"], F["A"], F["A_err"], F["B"], F["B_err"]))
     for a_, t in zip(ax, [r"$\mu_{eff}$ Eq. 5.6 (bulk stress, $h<y<L_y-h$)", r"$\mu_{eff}$ Eq. 5.7 (wall forces)"]):
         a_.set_xscale("log")
         a_.set_xlabel(r"$I = \dot\gamma\sqrt{m/P}$, $\dot\gamma$ of the time-averaged bulk profile")
@@ -375,16 +387,18 @@ def main():
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
     for s in SETS:
         for key, a_ in (("nu_bulk", ax[0]), ("nu", ax[1])):
-            for p in [p for p in points if p["set"] == s and p["start"] == "ramp"]:
+            for p in [p for p in points if p["set"] == s and p["start"] == "ramp" and p["t_total"] >= 200]:
                 face = col[s] if p["converged"] else ("white" if p["steady"] else "none")
                 a_.errorbar(max(p["I_prof"], 1e-5), p[key], xerr=p["I_prof_err"], yerr=p[key + "_err"], fmt=mk[s], color=col[s],
                             mfc=face, ms=6, capsize=2, alpha=1.0 if p["steady"] else 0.5)
             a_.plot([], [], mk[s], color=col[s], label="set %d" % s)
-            if s in fits:
-                F = fits[s][key]
-                x = np.linspace(0, max(p["I_prof"] for p in points if p["set"] == s), 50)
-                a_.plot(x, F["nu0"] - F["b"] * x, "-", color=col[s], lw=1,
-                        label=r"fit $\nu_0$=%.4f$\pm$%.4f b=%.3f$\pm$%.3f" % (F["nu0"], F["nu0_err"], F["b"], F["b_err"]))
+            for kind, ls in (("steady", "-"), ("provisional", "--")):
+                FF = fits.get("set%d_%s" % (s, kind))
+                if FF:
+                    F = FF[key]
+                    x = np.linspace(0, max(p["I_prof"] for p in points if p["set"] == s), 50)
+                    a_.plot(x, F["nu0"] - F["b"] * x, ls, color=col[s], lw=1,
+                            label=r"%s fit $\nu_0$=%.4f$\pm$%.4f b=%.3f$\pm$%.3f" % (kind, F["nu0"], F["nu0_err"], F["b"], F["b_err"]))
     ax[0].set_title(r"$\nu$ in the bulk $h<y<L_y-h$ (chunk means after $t_{ss}$)", fontsize=10)
     ax[1].set_title(r"$\nu$ of the whole cell", fontsize=10)
     for a_ in ax:
