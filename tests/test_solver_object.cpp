@@ -13,6 +13,7 @@
 
 #include "../src/ncp/solver_impl.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <vector>
@@ -219,6 +220,9 @@ TEST(SolverObject, MonitorAndReason)
 TEST(SolverObject, RegisteredTypeAndAnderson)
 {
   ASSERT_EQ(NcpSolverRegister("richardson", NcpCreate_Richardson), 0);
+  std::vector<std::string> names;
+  ASSERT_EQ(NcpSolverTypeNames(&names), 0);  // the registry, not a list in the code
+  EXPECT_EQ(std::count(names.begin(), names.end(), "richardson"), 1);
   PetscBool particle, assembled;
   ASSERT_EQ(NcpSolverTypeSupports("richardson", &particle, &assembled), 0);
   EXPECT_TRUE(particle);

@@ -17,6 +17,7 @@ PetscLogEvent NCP_Solve = 0, NCP_Sweep = 0, ASM_Distribute = 0, ASM_Partition = 
 namespace {
 
 PetscFunctionList type_list = nullptr;
+std::vector<std::string> type_names;  // the registered names, in registration order
 PetscBool package_initialized = PETSC_FALSE;
 PetscClassId ncp_classid = 0;
 
@@ -24,11 +25,20 @@ PetscErrorCode finalize_package()
 {
   PetscFunctionBeginUser;
   PetscCall(PetscFunctionListDestroy(&type_list));
+  type_names.clear();
   package_initialized = PETSC_FALSE;
   PetscFunctionReturn(0);
 }
 
 const char *const convergence_names[] = {"natural", "local", "global"};
+
+PetscErrorCode add_type(const char name[], NcpSolverCreateFn fn)
+{
+  PetscFunctionBeginUser;
+  PetscCall(PetscFunctionListAdd(&type_list, name, fn));
+  if (std::find(type_names.begin(), type_names.end(), name) == type_names.end()) type_names.push_back(name);
+  PetscFunctionReturn(0);
+}
 
 } // namespace
 
@@ -91,13 +101,13 @@ PetscErrorCode NcpInitializePackage()
     PetscCall(PetscLogEventRegister("AsmDistribute", ncp_classid, &ASM_Distribute));
     PetscCall(PetscLogEventRegister("AsmPartition", ncp_classid, &ASM_Partition));
   }
-  PetscCall(PetscFunctionListAdd(&type_list, "nlgs", NcpCreate_NLGS));
-  PetscCall(PetscFunctionListAdd(&type_list, "jacobi", NcpCreate_Jacobi));
-  PetscCall(PetscFunctionListAdd(&type_list, "mixed", NcpCreate_Mixed));
-  PetscCall(PetscFunctionListAdd(&type_list, "colored", NcpCreate_Colored));
-  PetscCall(PetscFunctionListAdd(&type_list, "apgd", NcpCreate_APGD));
-  PetscCall(PetscFunctionListAdd(&type_list, "vi", NcpCreate_VI));
-  PetscCall(PetscFunctionListAdd(&type_list, "anderson", NcpCreate_Anderson));
+  PetscCall(add_type("nlgs", NcpCreate_NLGS));
+  PetscCall(add_type("jacobi", NcpCreate_Jacobi));
+  PetscCall(add_type("mixed", NcpCreate_Mixed));
+  PetscCall(add_type("colored", NcpCreate_Colored));
+  PetscCall(add_type("apgd", NcpCreate_APGD));
+  PetscCall(add_type("vi", NcpCreate_VI));
+  PetscCall(add_type("anderson", NcpCreate_Anderson));
   PetscCall(PetscRegisterFinalize(finalize_package));
   PetscFunctionReturn(0);
 }
@@ -106,7 +116,7 @@ PetscErrorCode NcpSolverRegister(const char name[], NcpSolverCreateFn fn)
 {
   PetscFunctionBeginUser;
   PetscCall(NcpInitializePackage());
-  PetscCall(PetscFunctionListAdd(&type_list, name, fn));
+  PetscCall(add_type(name, fn));
   PetscFunctionReturn(0);
 }
 
@@ -114,8 +124,7 @@ PetscErrorCode NcpSolverTypeNames(std::vector<std::string> *names)
 {
   PetscFunctionBeginUser;
   PetscCall(NcpInitializePackage());
-  names->clear();
-  for (const char *t : {"nlgs", "jacobi", "mixed", "colored", "apgd", "vi", "anderson"}) names->push_back(t);
+  *names = type_names;
   PetscFunctionReturn(0);
 }
 
@@ -239,28 +248,20 @@ PetscErrorCode NcpSolverSetFromOptions(NcpSolver S)
   PetscCheck(o.divergence_factor > 1, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sdivergence_factor must be > 1", S->prefix.c_str());
   PetscCheck(o.alpha > 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%salpha %g must be positive", S->prefix.c_str(), o.alpha);
   PetscCheck(o.check_interval >= 1, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scheck_interval must be >= 1", S->prefix.c_str());
-  // A wrapping type's inner solver reads its options under its own prefix; the flat
-  // settings (what SolverOptionsFromCommandLine hands on) take its sweep settings.
-  if (S->type == "anderson") {
-    if (S->npc) PetscCall(NcpSolverDestroy(&S->npc));
-    PetscCall(NcpSolverCreate(S->comm, &S->npc));
-    PetscCall(NcpSolverSetOptionsPrefix(S->npc, (S->prefix + "npc_").c_str()));
-    S->npc->inner = true;
-    SolverOptions inner = o;
-    inner.type = o.npc_type;
-    PetscCall(NcpSolverSetOptions(S->npc, inner));
-    PetscCall(NcpSolverSetFromOptions(S->npc));
-    PetscCheck(S->npc->type != "anderson", S->comm, PETSC_ERR_ARG_WRONG, "anderson cannot wrap anderson (-%snpc_solver_type)", S->prefix.c_str());
-    SolverOptions flat = S->npc->opt;
-    flat.type = S->type;
-    flat.npc_type = S->npc->type;
-    flat.tol = o.tol;
-    flat.max_sweeps = o.max_sweeps;
-    flat.divergence_factor = o.divergence_factor;
-    flat.monitor = o.monitor;
-    flat.anderson_m = o.anderson_m;
-    o = flat;
-  }
+  if (S->ops.setfromoptions_after) PetscCall(S->ops.setfromoptions_after(S));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode NcpSolverCreateInner(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  if (S->npc) PetscCall(NcpSolverDestroy(&S->npc));
+  PetscCall(NcpSolverCreate(S->comm, &S->npc));
+  PetscCall(NcpSolverSetOptionsPrefix(S->npc, (S->prefix + "npc_").c_str()));
+  S->npc->inner = true;
+  SolverOptions inner = S->opt;
+  inner.type = S->opt.npc_type;
+  PetscCall(NcpSolverSetOptions(S->npc, inner));
   PetscFunctionReturn(0);
 }
 

@@ -15,6 +15,8 @@ class NcpSweepMap;
 struct NcpSolverOps {
   // The type's own options (inside the solver's options block).
   PetscErrorCode (*setfromoptions)(NcpSolver, PetscOptionItems *) = nullptr;
+  // After the block (a wrapper sets up its inner solver from its own options block).
+  PetscErrorCode (*setfromoptions_after)(NcpSolver) = nullptr;
   // The solve on each realisation (null: the type does not support it).
   PetscErrorCode (*solve_particle)(NcpSolver, NcpProblem &, SolveStats *) = nullptr;
   PetscErrorCode (*solve_assembled)(NcpSolver, const AssembledProblem &, Vec r, Vec u, AssembledSolveResult *) = nullptr;
@@ -43,6 +45,10 @@ struct _p_NcpSolver {
   bool default_monitor = false;  // -cd_monitor
   bool inner = false;            // the inner solver of a wrapper: no stopping options of its own
 };
+
+// The inner solver of a wrapping type: prefix <S's prefix>npc_, no stopping options of its
+// own, S's settings with the type S->opt.npc_type (not a wrapper).
+PetscErrorCode NcpSolverCreateInner(NcpSolver S);
 
 // Calls every monitor of S (collective values: every rank calls with the same info).
 PetscErrorCode NcpSolverMonitor(NcpSolver S, const NcpMonitorInfo &info);

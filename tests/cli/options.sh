@@ -3,19 +3,7 @@
 # impossible scenes end with one clear message and a non-zero exit, a good run prints
 # its options and writes the CSV, HDF5/XDMF and JSON it was asked for.
 set -u
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-B=${1:?build dir}
-SIM="$B/nscd-sim"
-T=$(mktemp -d)
-fail=0
-expect_fail() {  # expect_fail "message regex" args...
-  local re=$1; shift
-  out=$("$SIM" "$@" 2>&1); rc=$?
-  if [ $rc -eq 0 ]; then echo "FAIL: nscd-sim $* exited 0"; fail=1; return; fi
-  if ! echo "$out" | grep -Eq "$re"; then echo "FAIL: nscd-sim $* did not say /$re/:"; echo "$out" | tail -5; fail=1; return; fi
-  if echo "$out" | grep -q "Configure options"; then echo "FAIL: nscd-sim $* printed a PETSc trace"; fail=1; fi
-  echo "ok: rejected $* ($(echo "$out" | grep -E "$re" | head -1))"
-}
+. "$(dirname "$0")/../support/cli_common.sh"
 expect_fail "Unknown scene" -cd_scene nosuch
 expect_fail "cd_n .* must be >= 1" -cd_scene chain -cd_n -5
 expect_fail "cd_mu .* must be >= 0" -cd_scene chain -cd_mu -0.5

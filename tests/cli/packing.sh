@@ -5,19 +5,7 @@
 # -cd_load (no rebuild, the stored impulses as warm start: the first step converges at
 # once); progress lines unless -cd_quiet.
 set -u
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-B=${1:?build dir}
-SIM="$B/nscd-sim"
-T=$(mktemp -d)
-fail=0
-expect_fail() {  # expect_fail "message regex" args...
-  local re=$1; shift
-  out=$("$SIM" "$@" 2>&1); rc=$?
-  if [ $rc -eq 0 ]; then echo "FAIL: nscd-sim $* exited 0"; fail=1; return; fi
-  if ! echo "$out" | grep -Eq "$re"; then echo "FAIL: nscd-sim $* did not say /$re/:"; echo "$out" | tail -5; fail=1; return; fi
-  if echo "$out" | grep -q "Configure options"; then echo "FAIL: nscd-sim $* printed a PETSc trace"; fail=1; fi
-  echo "ok: rejected $* ($(echo "$out" | grep -E "$re" | head -1))"
-}
+. "$(dirname "$0")/../support/cli_common.sh"
 expect_fail "Unknown preset -cd_preset fig97_huge \(known: fig97_small, fig97_medium, fig97_large\)" -cd_preset fig97_huge
 expect_fail "cd_preset needs a name" -cd_preset
 expect_fail "cd_preset fig97_small is a packing: it does not go with -cd_scene chain" -cd_scene chain -cd_preset fig97_small

@@ -363,14 +363,30 @@ PetscErrorCode get_npc(NcpSolver S, NcpSolver *npc)
   PetscFunctionBeginUser;
   if (!S->npc) {
     PetscCheck(S->opt.npc_type != "anderson", S->comm, PETSC_ERR_ARG_WRONG, "anderson cannot wrap anderson (-cd_npc_solver_type)");
-    PetscCall(NcpSolverCreate(S->comm, &S->npc));
-    PetscCall(NcpSolverSetOptionsPrefix(S->npc, (S->prefix + "npc_").c_str()));
-    S->npc->inner = true;
-    SolverOptions o = S->opt;
-    o.type = S->opt.npc_type;
-    PetscCall(NcpSolverSetOptions(S->npc, o));
+    PetscCall(NcpSolverCreateInner(S));
   }
   *npc = S->npc;
+  PetscFunctionReturn(0);
+}
+
+// After anderson's options: the inner solver reads its own (prefix -cd_npc_), and the flat
+// settings (what SolverOptionsFromCommandLine hands on) take its sweep settings.
+PetscErrorCode setfromoptions_after(NcpSolver S)
+{
+  SolverOptions &o = S->opt;
+  PetscFunctionBeginUser;
+  PetscCall(NcpSolverCreateInner(S));
+  PetscCall(NcpSolverSetFromOptions(S->npc));
+  PetscCheck(S->npc->type != "anderson", S->comm, PETSC_ERR_ARG_WRONG, "anderson cannot wrap anderson (-%snpc_solver_type)", S->prefix.c_str());
+  SolverOptions flat = S->npc->opt;
+  flat.type = S->type;
+  flat.npc_type = S->npc->type;
+  flat.tol = o.tol;
+  flat.max_sweeps = o.max_sweeps;
+  flat.divergence_factor = o.divergence_factor;
+  flat.monitor = o.monitor;
+  flat.anderson_m = o.anderson_m;
+  o = flat;
   PetscFunctionReturn(0);
 }
 
@@ -486,6 +502,7 @@ PetscErrorCode NcpCreate_Anderson(NcpSolver S)
   PetscFunctionBeginUser;
   S->data = new AndersonData;
   S->ops.setfromoptions = setfromoptions;
+  S->ops.setfromoptions_after = setfromoptions_after;
   S->ops.solve_assembled = solve_assembled;
   S->ops.solve_particle = solve_particle;
   S->ops.view = view;
