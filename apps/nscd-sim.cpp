@@ -555,6 +555,7 @@ PetscErrorCode Summary(const RunState &run, const DecomposeOptions &dopt, const 
     .add("sweeps_total", (long long)sim.sweeps_total).add("sweeps_last", (long long)sim.last.solve.sweeps)
     .add("kernel", sim.solver.kernel == SweepKernel::Auto ? "auto" : sim.solver.kernel == SweepKernel::Clip ? "clip" : "branch")
     .add("sweeps_clip_total", (long long)sim.sweeps_clip_total)
+    .add("coarse_corrections_total", (long long)sim.coarse_corrections_total)
     .add("status_last", to_string(sim.last.solve.status)).add("not_converged_steps", (long long)run.not_converged)
     .add("diverged_steps", (long long)sim.n_diverged).add("stopped_at_step", (long long)run.diverged_at).add("error_last", sim.last.solve.error)
     .add("error_siconos_last", sim.last.solve.error_siconos).add("error_signorini_last", sim.last.solve.error_signorini).add("max_penetration", sim.last.max_penetration)

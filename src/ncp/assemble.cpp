@@ -46,7 +46,7 @@ PetscErrorCode NcpProblem::assemble(const Scene &s, Contacts &cs, MPI_Comm cm)
     b.inv_m = p.inv_m[k];
     b.inv_I = p.inv_I[k];
     b.inv_Ir = p.inv_I[k] * p.r[k];
-    b.pad = 0;
+    b.y = p.y[k];
   }
   wall.resize(s.walls.size());
   wall_dv.assign(s.walls.size(), 0.0);

@@ -31,7 +31,7 @@ struct Preset {
   const char *what;
   PetscInt relax_steps;  // -cd_packing_steps of the preset (0: the default)
 };
-// fig97_medium (304 high) needed 1838 relaxation steps (seed 1, docs/performance.md).
+// fig97_medium (304 high) needed 1838 relaxation steps with the protocol before the coarse correction (seed 1), 2 with it (docs/performance.md); its cap stays 2000.
 const Preset kPresets[] = {
   {"fig97_small", 500, 20.0, "thesis 9.5.1 small system: 500 disks, Lx = 20 (Ly ~ 20)", 0},
   {"fig97_medium", 8000, 20.0, "thesis 9.5.1 medium system: 8000 disks, Lx = 20 (Ly ~ 320; -cd_packing_steps 2000)", 2000},
@@ -637,6 +637,8 @@ PetscErrorCode relax(const SceneParams &sp, Scene *s, Progress &prog, GrowStats 
   sim->solver.max_sweeps = sp.packing_sweeps;
   sim->solver.check_interval = 10;
   sim->solver.seed = sp.seed;
+  sim->solver.coarse_slab = sp.packing_coarse;
+  sim->solver.coarse_overlap = sp.packing_coarse_overlap;
   PetscCall(sim->setup());
   std::unique_ptr<Distributed> dist;
   if (size > 1) {
@@ -871,9 +873,11 @@ PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp)
   PetscCall(NscdOptionsReal("-cd_packing_tol", "grow: natural-map tolerance of the CD relaxation", "SceneBuild", sp->packing_tol, &sp->packing_tol, &set));
   PetscCall(NscdOptionsInt("-cd_packing_sweeps", "grow: sweep cap per CD relaxation step", "SceneBuild", sp->packing_sweeps, &sp->packing_sweeps, &set));
   PetscCall(NscdOptionsInt("-cd_packing_steps", "grow: cap on CD relaxation steps", "SceneBuild", sp->packing_steps, &sp->packing_steps, &set));
-  PetscCall(NscdOptionsReal("-cd_packing_load", "grow: the relaxation first settles the packing under this many times the confining pressure with loose solves, then brings the load down to P by factors of ~3, the impulses scaled with it (1: under P throughout, faster on tall samples but a more anisotropic force network)", "SceneBuild", sp->packing_load, &sp->packing_load, &set));
+  PetscCall(NscdOptionsReal("-cd_packing_load", "grow: if > 1, the relaxation first settles the packing under this many times the confining pressure with loose solves, then brings the load down to P by factors of ~3, the impulses scaled with it (the protocol before the coarse correction used 30; 1: under P throughout)", "SceneBuild", sp->packing_load, &sp->packing_load, &set));
   PetscCall(NscdOptionsReal("-cd_packing_wall_tol", "grow: the relaxation ends when both walls carry P Lx within this relative tolerance (and the solve converged)", "SceneBuild", sp->packing_wall_tol, &sp->packing_wall_tol, &set));
   PetscCall(NscdOptionsReal("-cd_progress_interval", "Seconds between the progress lines of the packing preparation (grow; none with -cd_quiet)", "SceneBuild", sp->progress_interval, &sp->progress_interval, &set));
+  PetscCall(NscdOptionsReal("-cd_packing_coarse", "grow: slab height (diameters) of the coarse slab correction of the relaxation's nlgs solves (-cd_coarse_slab; 0: off, plain Gauss-Seidel, which needs O(layers^2) sweeps to carry the load through a tall sample)", "SceneBuild", sp->packing_coarse, &sp->packing_coarse, &set));
+  PetscCall(NscdOptionsReal("-cd_packing_coarse_overlap", "grow: share of the overlaps' separation speed the relaxation's coarse corrections aim at (-cd_coarse_overlap)", "SceneBuild", sp->packing_coarse_overlap, &sp->packing_coarse_overlap, &set));
   PetscCall(NscdOptionsReal("-cd_packing_dt_factor", "grow (experimental, does not reach the criteria on tall samples yet): with -cd_packing_load 1, relax first with steps of this many times -cd_dt until both walls carry the load, remove the overlaps those steps leave by projection passes, then go on at -cd_dt (1: off)", "SceneBuild", sp->packing_dt_factor, &sp->packing_dt_factor, &set));
   PetscCall(NscdOptionsInt("-cd_grow_first_passes", "grow: passes at the first overlap target once the solid fraction exceeds 0.8 (the heavy-ball packing creeps denser there; with -cd_grow_settle > 0 it ends earlier once the box height settles)", "SceneBuild", sp->grow_first_passes, &sp->grow_first_passes, &set));
   PetscCall(NscdOptionsReal("-cd_grow_settle", "grow: if > 0, the first overlap target also ends when ln H moved by less than this times the target over 100 passes (0: it always lasts -cd_grow_first_passes, denser)", "SceneBuild", sp->grow_settle, &sp->grow_settle, &set));
@@ -919,6 +923,7 @@ PetscErrorCode BuildGrownPacking(const SceneParams &sp, Scene *s, GrowStats *sta
   PetscCheck(sp.packing_steps >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_steps %" PetscInt_FMT " must be >= 1", sp.packing_steps);
   PetscCheck(sp.progress_interval >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_progress_interval %g must be >= 0", sp.progress_interval);
   PetscCheck(sp.packing_load >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_load %g must be >= 1", sp.packing_load);
+  PetscCheck(sp.packing_coarse >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_coarse %g must be >= 0 (0: off)", sp.packing_coarse);
   PetscCheck(sp.grow_skin > 0 && sp.grow_skin <= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_grow_skin %g must lie in (0, 1]", sp.grow_skin);
   PetscCheck(sp.packing_wall_tol > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_packing_wall_tol %g must be positive", sp.packing_wall_tol);
   const double area = 0.6388 * sp.n / 0.82;

@@ -176,6 +176,7 @@ PetscErrorCode Simulation::step()
   contact_updates += last.solve.contact_updates;
   sweeps_total += last.solve.sweeps;
   sweeps_clip_total += last.solve.sweeps_clip;
+  coarse_corrections_total += last.solve.coarse_corrections;
   steps_done += 1;
   if (last.solve.status == SolveStatus::Diverged) n_diverged += 1;
   if (decomposer) {

@@ -30,7 +30,7 @@ struct alignas(64) BodyRow {
   double inv_m;      // 1/m (0: immobile)
   double inv_Ir;     // r / I: angular velocity change per unit tangential impulse
   double inv_I;      // 1/I (rolling friction)
-  double pad;
+  double y;          // centre's height (the coarse slab correction of the nlgs family)
 };
 static_assert(sizeof(BodyRow) == 64, "BodyRow must fill one cache line");
 
@@ -99,6 +99,14 @@ struct SolverOptions {
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
   SweepKernel kernel = SweepKernel::Auto;
   std::uint64_t seed = 1;
+  // -cd_coarse_slab H (> 0): the nlgs family's coarse correction along y: slabs of height H
+  // moved as rigid bodies between two horizontal walls every coarse_interval sweeps
+  // (impls/nlgs/coarse.cpp). 0: off (the thesis's solver).
+  double coarse_slab = 0;
+  PetscInt coarse_interval = 10;
+  double coarse_damping = 1.0;
+  double coarse_rtol = 1e-3;
+  double coarse_overlap = 0;  // share of the overlaps' separation speed aimed at
   double divergence_factor = 1e6;  // error above factor * its minimum -> diverged
   PetscInt apgd_power_its = 20;    // apgd: power iterations for lambda_max(W)
   PetscInt apgd_s_every = 0;       // apgd: de Saxce term frozen for this many iterations (0: never frozen)
@@ -123,6 +131,7 @@ struct SolveStats {
   double time_exchange = 0;   // seconds in ghost updates and reductions
   double contact_updates = 0; // sum over sweeps of owned contacts updated (all ranks)
   PetscInt sweeps_clip = 0;   // sweeps run with the clip kernel on this rank (SweepKernel)
+  PetscInt coarse_corrections = 0; // coarse slab corrections applied (-cd_coarse_slab)
   NcpReason reason = NcpReason::Iterating;  // why the solve stopped (status: its summary)
 };
 

@@ -23,24 +23,26 @@
 //     same passes without communication (its progress lines on its own clock);
 //     -cd_grow_cache FILE stores the result (or reads it back) to repeat phase 2 alone.
 //  2. CD relaxation on the distributed engine (PETSC_COMM_WORLD, ORB without time-based
-//     load balancing), mu_P and mu_W of the scene, the top wall free: quasi-static steps
-//     (velocities set to zero after each) warm-started from the previous one, first under
-//     -cd_packing_load (30) times P Lx with loose solves (a quasi-static step moves a disk
-//     by ~dt^2 F / M; a rigid packing's equilibrium scales with its load), then the load
-//     brought down to P Lx by factors of ~3 with solves to -cd_packing_tol, the impulses
-//     scaled with it (each stage at most -cd_packing_steps / stages steps). -cd_packing_load
-//     1 relaxes under P Lx throughout: half the sweeps on fig97_medium, 5-10% fewer at
-//     10^4, but a force network with fewer contacts (Z 2.85 against 3.2 at 10^4) and a
-//     force fabric 2-3 times more anisotropic, outside the compression's spread
-//     (docs/performance.md), so it is not the default. Ends when the solve has converged,
-//     the overlaps are below 1e-3 d and both walls carry P Lx within -cd_packing_wall_tol
-//     for 2 steps; at most -cd_packing_steps steps. The whole scene is then gathered on
-//     every rank, at rest, at time 0; -cd_packing_save writes it first (with the impulses).
-//     Experimental (off by default; they do not reach the criteria on a tall sample yet,
-//     docs/performance.md): -cd_grow_open scales the radii so that the geometry's overlaps
-//     open; -cd_packing_dt_factor F (with -cd_packing_load 1) runs the relaxation with
-//     steps F dt until both walls carry the load, removes the overlaps those steps leave by
-//     projection passes, and goes on at dt on a freshly distributed scene.
+//     load balancing), mu_P and mu_W of the scene, the top wall free under P Lx:
+//     quasi-static steps (velocities set to zero after each) warm-started from the
+//     previous one, each solved to -cd_packing_tol by nlgs with the coarse slab correction
+//     (-cd_packing_coarse 2: slabs of 2 d brought to rest relative to each other every 10
+//     sweeps, impls/nlgs/coarse.cpp), which carries the load through the whole column in
+//     the first solve; plain Gauss-Seidel would need O(layers^2) sweeps for it. The
+//     geometry's overlaps (-cd_grow_final_overlap 1e-10) are too small to lift the column.
+//     Ends when the solve has converged, the overlaps are below 1e-3 d and both walls
+//     carry P Lx within -cd_packing_wall_tol for 2 steps (2 steps at 10^4-10^5 disks); at
+//     most -cd_packing_steps steps. The whole scene is then gathered on every rank, at
+//     rest, at time 0; -cd_packing_save writes it first (with the impulses).
+//     The previous protocol (before the coarse correction): -cd_packing_coarse 0
+//     -cd_packing_load 30 -cd_packing_sweeps 500 -cd_grow_final_overlap 1e-6 (a settle stage
+//     under 30 P Lx with loose solves, then the load brought down to P Lx by factors of ~3
+//     with the impulses scaled with it; 1838 steps on fig97_medium, and no convergence at
+//     10^5 disks). Experimental (off by default): -cd_grow_open scales the radii so that
+//     the geometry's overlaps open; -cd_packing_dt_factor F (with -cd_packing_load 1) runs
+//     the relaxation with steps F dt until both walls carry the load, removes the overlaps
+//     those steps leave by projection passes, and goes on at dt on a freshly distributed
+//     scene.
 // The geometry does not depend on the rank count; the relaxation does (the block-Jacobi
 // coupling across ranks), so the relaxed positions differ between rank counts by about
 // the solver's tolerance.

@@ -70,6 +70,7 @@ public:
   double time_exchange = 0;  // this rank's solve time in ghost updates and reductions (SolveStats)
   PetscInt sweeps_total = 0, steps_done = 0;
   PetscInt sweeps_clip_total = 0;  // of sweeps_total, those with the clip kernel (rank 0's choice)
+  PetscInt coarse_corrections_total = 0;  // coarse slab corrections (-cd_coarse_slab)
   PetscInt n_diverged = 0;
 
   PetscErrorCode setup();

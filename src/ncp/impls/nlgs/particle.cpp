@@ -512,11 +512,23 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     NcpSetReason(st, NcpReason::ConvergedEmpty);
     PetscFunctionReturn(0);
   }
+  CoarseSlabs coarse;
+  const bool use_coarse = o.coarse_slab > 0 && W.var == Variant::NLGS;
+  if (use_coarse) {
+    coarse.overlap_share = o.coarse_overlap;
+    PetscCall(NcpCoarseSlabSetup(P, o.coarse_slab, o.coarse_rtol, &coarse));
+  }
   NcpReason reason = NcpReason::DivergedMaxSweeps;
   PetscInt it = 0;
   for (it = 1; it <= o.max_sweeps; ++it) {
     acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
     acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
+    if (use_coarse && !coarse.done && (it - 1) % o.coarse_interval == 0) {
+      const double tc = MPI_Wtime();
+      PetscCall(NcpCoarseSlabCorrect(P, o.coarse_damping, coarse));
+      st->time_exchange += MPI_Wtime() - tc;
+      ++st->coarse_corrections;
+    }
     PetscCall(W.sweep(it, &st->time_sweeps));
     const double t1 = MPI_Wtime();
     st->contact_updates += n_owned_glob;
@@ -566,6 +578,7 @@ __attribute__((flatten)) PetscErrorCode NcpSolveDomains(const SolverOptions &opt
   *st = SolveStats();
   PetscCheck(opt.type == "nlgs" || opt.type == "colored", PETSC_COMM_SELF, PETSC_ERR_SUP,
              "Virtual ranks run the solver types nlgs and colored (got %s)", opt.type.c_str());
+  PetscCheck(opt.coarse_slab == 0, PETSC_COMM_SELF, PETSC_ERR_SUP, "Virtual ranks do not run the coarse slab correction (-cd_coarse_slab): give 0");
   const bool colored = opt.type == "colored";
   const int n = D.size();
   double n_owned_glob = 0;
@@ -794,6 +807,13 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   PetscCall(PetscOptionsEList("-nlgs_kernel", "Particle path: frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolverSetFromOptions", kernels, 3, kernels[kern], &kern, &set));
   PetscCall(NscdOptionsInt("-block_size", "Particle path: contacts per block (order blocked)", "NcpSolverSetFromOptions", o.block_size, &o.block_size, &set));
   PetscCall(NscdOptionsInt("-solver_seed", "Particle path: seed of the random sweep order", "NcpSolverSetFromOptions", seed, &seed, &set));
+  if (var == Variant::NLGS) {
+    PetscCall(NscdOptionsReal("-coarse_slab", "Particle path, nlgs: coarse correction along y every -coarse_interval sweeps, slabs of this height moved as rigid bodies between the horizontal walls (0: off, the thesis's solver)", "NcpSolverSetFromOptions", o.coarse_slab, &o.coarse_slab, &set));
+    PetscCall(NscdOptionsInt("-coarse_interval", "Particle path, nlgs: sweeps between coarse slab corrections", "NcpSolverSetFromOptions", o.coarse_interval, &o.coarse_interval, &set));
+    PetscCall(NscdOptionsReal("-coarse_rtol", "Particle path, nlgs: the coarse slab corrections of a solve stop once one changes no interface by more than this share of the largest interface impulse", "NcpSolverSetFromOptions", o.coarse_rtol, &o.coarse_rtol, &set));
+    PetscCall(NscdOptionsReal("-coarse_overlap", "Particle path, nlgs: share of the separation speed the overlaps ask for that the coarse slab correction aims at (0: the slabs brought to rest relative to each other)", "NcpSolverSetFromOptions", o.coarse_overlap, &o.coarse_overlap, &set));
+    PetscCall(NscdOptionsReal("-coarse_damping", "Particle path, nlgs: share of the coarse slab correction applied, in (0, 1]", "NcpSolverSetFromOptions", o.coarse_damping, &o.coarse_damping, &set));
+  }
   if (var == Variant::Mixed) {
     PetscCall(NscdOptionsReal("-parallel_fraction", "mixed: share of contacts updated from old values", "NcpSolverSetFromOptions", o.parallel_fraction, &o.parallel_fraction, &set));
     PetscCall(PetscOptionsEList("-mixed_phase", "mixed: when the parallel contacts are solved: from the sweep's start values, inline in the order, or after the sequential ones", "NcpSolverSetFromOptions", phases, 3, phases[phase], &phase, &set));
@@ -806,6 +826,9 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   o.seed = (std::uint64_t)seed;
   PetscCheck(o.omega >= 0 && o.omega < 2, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%somega %g must lie in [0, 2) (0: the type's default)", Sv->prefix.c_str(), o.omega);
   PetscCheck(o.boundary_omega >= 0 && o.boundary_omega <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sboundary_omega %g must lie in [0, 1] (0: automatic)", Sv->prefix.c_str(), o.boundary_omega);
+  PetscCheck(o.coarse_slab >= 0, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_slab %g must be >= 0 (0: off)", Sv->prefix.c_str(), o.coarse_slab);
+  PetscCheck(o.coarse_interval >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_interval must be >= 1", Sv->prefix.c_str());
+  PetscCheck(o.coarse_damping > 0 && o.coarse_damping <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_damping %g must lie in (0, 1]", Sv->prefix.c_str(), o.coarse_damping);
   PetscCheck(o.block_size >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sblock_size must be >= 1", Sv->prefix.c_str());
   PetscCheck(o.parallel_fraction >= 0 && o.parallel_fraction <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sparallel_fraction %g must lie in [0, 1]", Sv->prefix.c_str(), o.parallel_fraction);
   PetscFunctionReturn(0);
