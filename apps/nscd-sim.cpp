@@ -98,6 +98,7 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(PetscOptionsBool("-cd_options_strict", "Unused -cd_ options are an error (default: a warning each)", "", strict, &strict, &set));
   PetscOptionsEnd();
   PetscCheck(sim->detect_opts.margin >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_contact_margin must be >= 0");
+  PetscCall(DetectOptionsFromCommandLine(&sim->detect_opts));
   PetscCheck(o->virtual_ranks >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_virtual_ranks %" PetscInt_FMT " must be >= 0", o->virtual_ranks);
   PetscCheck(o->steps >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steps %" PetscInt_FMT " must be >= 0", o->steps);
   PetscCheck(o->output_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_output_every must be >= 0");
@@ -568,6 +569,23 @@ PetscErrorCode Summary(const RunState &run, const DecomposeOptions &dopt, const 
     // Same options and rank count give bitwise the same run unless orb balances on measured
     // times (docs/build-and-run.md, "Failure behaviour and reproducibility").
     .add("reproducible", !run.dist || run.dist->reproducible());
+  {
+    // The candidate list (-cd_detect_reuse): counts summed over the ranks (each rank decides
+    // for its own list), the skin of rank 0.
+    const CandidateList &cl = sim.candidates;
+    double l[7] = {(double)cl.builds, (double)cl.reuses, (double)cl.remaps, (double)cl.fresh, (double)cl.rebuild_moved,
+                   (double)cl.rebuild_new, (double)cl.a.size()}, g[7];
+    PetscCallMPI(MPI_Allreduce(l, g, 7, MPI_DOUBLE, MPI_SUM, PETSC_COMM_WORLD));
+    const double rank_steps = (double)sim.steps_done * run.size;
+    JsonWriter d;
+    d.add("mode", to_string(sim.detect_opts.reuse)).add("skin_option", sim.detect_opts.skin).add("skin_steps", sim.detect_opts.skin_steps)
+      .add("skin_last", cl.valid ? cl.skin : 0.0).add("list_builds", (long long)g[0]).add("reuse_steps", (long long)g[1])
+      .add("reuse_fraction", rank_steps > 0 ? g[1] / rank_steps : 0.0).add("remaps", (long long)g[2])
+      .add("full_searches", (long long)g[3]).add("rebuilds_moved", (long long)g[4]).add("rebuilds_new_particles", (long long)g[5])
+      .add("candidates_last", (long long)g[6]).add("max_displacement_last", cl.max_disp)
+      .add("time_detect_per_step", sim.steps_done > 0 ? sim.time_detect / sim.steps_done : 0.0);
+    js.add("detect_reuse", d);
+  }
   if (run.dist) {
     const DecomposeStats &ds = run.dist->stats();
     JsonWriter d;

@@ -123,7 +123,7 @@ PetscErrorCode Distributed::Impl::detect_owned(Simulation &sim, double range, De
   own.native_pairs_owned = !geometric;
   own.owner = owner_cb;
   own.ctx = &ctx;
-  PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own, &sim.detect_ws));
+  PetscCall(detect_contacts_owned(s, sim.contacts, sim.detect_opts, range, ds, own, &sim.detect_ws, &sim.candidates));
   own.ctx = nullptr;
   foreign_owner.swap(own.foreign_owner);
   PetscFunctionReturn(0);

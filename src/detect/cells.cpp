@@ -1,11 +1,39 @@
 // Cell-method contact detection (detect.hpp).
 #include "nscd/detect/detect.hpp"
+#include "nscd/base/options.hpp"
 #include "nscd/base/radix.hpp"
 
 #include <algorithm>
 #include <cmath>
 
 namespace nscd {
+
+namespace {
+const char *const kReuseNames[] = {"off", "on", "auto"};
+}
+
+const char *to_string(DetectReuse r) { return kReuseNames[(int)r]; }
+
+PetscErrorCode DetectOptionsFromCommandLine(DetectOptions *o)
+{
+  PetscBool set;
+  PetscInt mode = (PetscInt)o->reuse;
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Contact detection options", "detect_contacts");
+  PetscCall(PetscOptionsEList("-cd_detect_reuse", "Reuse the pair candidates of a Verlet list between steps (the same contacts, bit for bit, as a full search): off, on, or auto (on; a rank whose list was rebuilt at each of -cd_detect_reuse_backoff steps in a row searches without it for as many steps again, times 8)", "detect_contacts", kReuseNames, 3, kReuseNames[mode], &mode, &set));
+  PetscCall(NscdOptionsReal("-cd_detect_skin", "Skin of the candidate list (> 0: fixed; 0: -cd_detect_skin_steps steps of 2 v_max dt, at least -cd_contact_margin)", "detect_contacts", o->skin, &o->skin, &set));
+  PetscCall(NscdOptionsReal("-cd_detect_skin_steps", "Skin from the velocities: this many steps of 2 v_max dt", "detect_contacts", o->skin_steps, &o->skin_steps, &set));
+  PetscCall(NscdOptionsReal("-cd_detect_skin_max", "Largest skin, in units of r_max", "detect_contacts", o->skin_max, &o->skin_max, &set));
+  PetscCall(NscdOptionsInt("-cd_detect_reuse_backoff", "-cd_detect_reuse auto: rebuilds in a row after which a rank searches without the list (for 8 times as many steps)", "detect_contacts", o->reuse_backoff_builds, &o->reuse_backoff_builds, &set));
+  PetscOptionsEnd();
+  o->reuse = (DetectReuse)mode;
+  o->reuse_backoff_steps = 8 * o->reuse_backoff_builds;
+  PetscCheck(o->skin >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_detect_skin %g must be >= 0", o->skin);
+  PetscCheck(o->skin_steps >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_detect_skin_steps %g must be >= 0", o->skin_steps);
+  PetscCheck(o->skin_max > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_detect_skin_max %g must be > 0", o->skin_max);
+  PetscCheck(o->reuse_backoff_builds >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_detect_reuse_backoff must be >= 1");
+  PetscFunctionReturn(0);
+}
 
 double max_speed(const Scene &s)
 {
@@ -193,16 +221,16 @@ void bin_by_cell(const Scene &s, const Grid &g, PetscInt n, std::vector<PetscInt
 
 namespace {
 
+// The cell search of the pairs among all particles of s with a gap below range: the
+// shared loop of the full detection and of the candidate list's build.
 template <class Sink>
-PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o, double range, DetectStats *st, Sink &sink,
-                            DetectWorkspace *ws_in)
+PetscErrorCode scan_pairs(const Scene &s, double range, double min_cell, DetectStats *st, Sink &sink, DetectWorkspace *ws_in)
 {
   PetscFunctionBeginUser;
   const Particles &p = s.p;
   const PetscInt n = p.size();
-  c.clear();
   const double rmax = p.max_radius();
-  const double cell = std::max(2 * rmax + range, o.min_cell);
+  const double cell = std::max(2 * rmax + range, min_cell);
   PetscCheck(!s.box.periodic_x || s.box.Lx() >= 2 * cell || n <= 1, PETSC_COMM_SELF, PETSC_ERR_ARG_OUTOFRANGE,
              "Periodic box length %g is shorter than two interaction ranges (%g)", s.box.Lx(), 2 * cell);
   PetscInt tested = 0;
@@ -213,14 +241,6 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
     DetectWorkspace &ws = ws_in ? *ws_in : local;
     std::vector<PetscInt> &start = ws.start, &idx = ws.idx;
     bin_by_cell(s, g, n, ws.cellof, start, idx, ws.fill);
-    // Room for 3 contacts per particle, with headroom: a capacity of exactly 3 n would be
-    // reallocated (and its pages faulted in again) whenever n grows by one.
-    const size_t need = 3 * (size_t)n;
-    if (c.pp.row.capacity() < need) {
-      c.pp.row.reserve(need + need / 4);
-      c.pp.key.reserve(need + need / 4);
-      c.pp.gap.reserve(need + need / 4);
-    }
     // Half stencil: self, east, north-west, north, north-east.
     const int sx[4] = {1, -1, 0, 1}, sy[4] = {0, 1, 1, 1};
     for (PetscInt cy = 0; cy < g.ncy; ++cy) {
@@ -263,14 +283,242 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
   PetscFunctionReturn(0);
 }
 
+// Room for 3 contacts per particle, with headroom: a capacity of exactly 3 n would be
+// reallocated (and its pages faulted in again) whenever n grows by one.
+void reserve_rows(ContactList &L, PetscInt n)
+{
+  const size_t need = 3 * (size_t)n;
+  if (L.row.capacity() < need) {
+    L.row.reserve(need + need / 4);
+    L.key.reserve(need + need / 4);
+    L.gap.reserve(need + need / 4);
+  }
+}
+
+// The candidates of a build: the pairs (gid order) with a gap below range + skin.
+struct CandidateSink {
+  CandidateList &cl;
+  void operator()(const ContactRow &row, double, std::uint64_t)
+  {
+    cl.a.push_back(row.i);
+    cl.b.push_back(row.j);
+  }
+};
+
+int bits_for(std::uint64_t v)
+{
+  int b = 0;
+  while (b < 64 && (v >> b) != 0) ++b;
+  return b;
+}
+
+// The pairs of the list whose gap is below range, passed to sink in the order of the full
+// search (scan_pairs with this range): the cell of the visiting body in the grid of this
+// step, then the stencil slot (self, east, north-west, north, north-east), then the index
+// of each body (the cell lists are in index order, bin_by_cell). A pair whose cells are not
+// neighbours is not passed, as the full search does not test it. false: the sort key does
+// not fit in 64 bits (then nothing was passed).
+template <class Sink>
+bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min_cell, DetectStats *st, Sink &sink)
+{
+  const Particles &p = s.p;
+  const PetscInt n = p.size();
+  const double rmax = p.max_radius();
+  const double cell = std::max(2 * rmax + range, min_cell);
+  if (st) { st->range = range; st->pairs_tested = (PetscInt)cl.a.size(); }
+  if (n == 0) return true;
+  const Grid g = make_grid(s, cell);
+  const std::uint64_t slots = (std::uint64_t)g.ncx * (std::uint64_t)g.ncy * 5;
+  const int nb = bits_for((std::uint64_t)n);
+  if (bits_for(slots) + 2 * nb > 64) return false;
+  std::vector<PetscInt> &cellof = cl.cellof;
+  cellof.resize(n);
+  for (PetscInt k = 0; k < n; ++k) cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
+  const int sx[4] = {1, -1, 0, 1}, sy[4] = {0, 1, 1, 1};
+  // The slot (1..4) by which cell ca visits cell cb, 0 when it does not.
+  auto visits = [&](PetscInt ca, PetscInt cb) -> int {
+    const PetscInt xa = ca % g.ncx, ya = ca / g.ncx;
+    if (g.ncx == 1 && g.periodic) return cb == (ya + 1) * g.ncx ? 3 : 0;
+    for (int k = 0; k < 4; ++k) {
+      PetscInt nx = xa + sx[k];
+      const PetscInt ny = ya + sy[k];
+      if (ny >= g.ncy) continue;
+      if (nx < 0 || nx >= g.ncx) {
+        if (!g.periodic) continue;
+        nx = (nx + g.ncx) % g.ncx;
+      }
+      if (ny * g.ncx + nx == cb) return k + 1;
+    }
+    return 0;
+  };
+  std::vector<CandidateList::Rec> &rec = cl.rec;
+  rec.clear();
+  const PetscInt nc = (PetscInt)cl.a.size();
+  for (PetscInt q = 0; q < nc; ++q) {
+    const PetscInt a = cl.a[q], b = cl.b[q];
+    // try_pair's test, the same operations (a has the smaller gid).
+    const double dx = s.box.dx(p.x[b], p.x[a]), dy = p.y[b] - p.y[a];
+    const double lim = p.r[a] + p.r[b] + range;
+    if (dx * dx + dy * dy >= lim * lim) continue;
+    const PetscInt ca = cellof[a], cb = cellof[b];
+    std::uint64_t cc, slot, first, second;
+    if (ca == cb) {
+      cc = ca; slot = 0; first = std::min(a, b); second = std::max(a, b);
+    } else if (int k = visits(ca, cb)) {
+      cc = ca; slot = k; first = a; second = b;
+    } else if (int k2 = visits(cb, ca)) {
+      cc = cb; slot = k2; first = b; second = a;
+    } else continue;
+    rec.push_back({((cc * 5 + slot) << (2 * nb)) | (first << nb) | second, q});
+  }
+  radix_sort_by_key(rec, cl.rec_tmp);
+  for (const CandidateList::Rec &e : rec) try_pair(s, cl.a[e.src], cl.b[e.src], range, sink);
+  if (st) { st->cell = cell; st->ncx = g.ncx; st->ncy = g.ncy; }
+  return true;
+}
+
+// Is the list still valid for a search with this range (CandidateList)? Follows permuted
+// or departed particles by gid (remap); false when a particle is new or may have moved too far.
+bool candidates_usable(const Scene &s, CandidateList &cl, double range)
+{
+  const Particles &p = s.p;
+  const PetscInt n = p.size();
+  if (!cl.valid) return false;
+  const bool same = (size_t)n == cl.gid.size() && std::equal(cl.gid.begin(), cl.gid.end(), p.gid.begin());
+  if (!same && !cl.remappable) { cl.rebuild_new++; return false; }
+  if (!same) {
+    // Remap: the build index of every particle here, by gid.
+    std::vector<std::int32_t> &slot = cl.slot;
+    std::vector<std::int32_t> from(n);
+    for (PetscInt k = 0; k < n; ++k) {
+      const PetscInt gk = p.gid[k];
+      const std::int32_t old = gk >= 0 && (size_t)gk < slot.size() ? slot[gk] : -1;
+      if (old < 0) { cl.rebuild_new++; return false; }
+      from[k] = old;
+    }
+    std::vector<std::int32_t> &newidx = cl.newidx;
+    newidx.assign(cl.gid.size(), -1);
+    for (PetscInt k = 0; k < n; ++k) newidx[from[k]] = (std::int32_t)k;
+    size_t m = 0;
+    for (size_t q = 0; q < cl.a.size(); ++q) {
+      const std::int32_t a = newidx[cl.a[q]], b = newidx[cl.b[q]];
+      if (a < 0 || b < 0) continue;
+      cl.a[m] = a; cl.b[m] = b; ++m;
+    }
+    cl.a.resize(m);
+    cl.b.resize(m);
+    std::vector<double> nx(n), ny(n), nr(n);
+    for (PetscInt k = 0; k < n; ++k) { nx[k] = cl.x[from[k]]; ny[k] = cl.y[from[k]]; nr[k] = cl.r[from[k]]; }
+    cl.x.swap(nx); cl.y.swap(ny); cl.r.swap(nr);
+    for (PetscInt gk : cl.gid) slot[gk] = -1;
+    cl.gid.assign(p.gid.begin(), p.gid.begin() + n);
+    for (PetscInt k = 0; k < n; ++k) slot[cl.gid[k]] = (std::int32_t)k;
+    cl.remaps++;
+  }
+  double D = 0;
+  for (PetscInt k = 0; k < n; ++k) {
+    const double dx = s.box.dx(p.x[k], cl.x[k]), dy = p.y[k] - cl.y[k];
+    const double d = std::sqrt(dx * dx + dy * dy) + std::max(0.0, p.r[k] - cl.r[k]);
+    D = std::max(D, d);
+  }
+  cl.max_disp = D;
+  // The list holds the pairs with gap_b < range_b + skin (up to rounding: the margin).
+  const double margin = 1e-9 * std::max(1.0, p.max_radius());
+  if (!(range + 2 * D + margin <= cl.range + cl.skin)) { cl.rebuild_moved++; return false; }
+  return true;
+}
+
+// A new list: the pairs within range + skin, and the particles as they are now.
+PetscErrorCode build_candidates(const Scene &s, CandidateList &cl, double range, double skin, double min_cell, DetectWorkspace *ws)
+{
+  PetscFunctionBeginUser;
+  const Particles &p = s.p;
+  const PetscInt n = p.size();
+  cl.a.clear();
+  cl.b.clear();
+  CandidateSink sink{cl};
+  PetscCall(scan_pairs(s, range + skin, min_cell, nullptr, sink, ws));
+  std::vector<std::int32_t> &slot = cl.slot;
+  for (PetscInt gk : cl.gid) if (gk >= 0 && (size_t)gk < slot.size()) slot[gk] = -1;
+  cl.gid.assign(p.gid.begin(), p.gid.begin() + n);
+  PetscInt gmax = -1;
+  for (PetscInt gk : cl.gid) gmax = std::max(gmax, gk);
+  if ((PetscInt)slot.size() < gmax + 1) slot.resize(gmax + 1, -1);
+  cl.remappable = true;
+  for (PetscInt k = 0; k < n; ++k) {
+    if (cl.gid[k] < 0 || slot[cl.gid[k]] >= 0) cl.remappable = false;  // a gid held twice: no remap
+    else slot[cl.gid[k]] = (std::int32_t)k;
+  }
+  cl.x.assign(p.x.begin(), p.x.begin() + n);
+  cl.y.assign(p.y.begin(), p.y.begin() + n);
+  cl.r.assign(p.r.begin(), p.r.begin() + n);
+  cl.range = range;
+  cl.skin = skin;
+  cl.valid = true;
+  cl.builds++;
+  PetscFunctionReturn(0);
+}
+
+// The pair rows of one detection into sink: the full cell search, or the candidate list
+// (reused or rebuilt first). The sink sees the same rows in the same order either way.
+template <class Sink>
+PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o, double range, DetectStats *st, Sink &sink,
+                            DetectWorkspace *ws, CandidateList *cl)
+{
+  PetscFunctionBeginUser;
+  const Particles &p = s.p;
+  c.clear();
+  reserve_rows(c.pp, p.size());
+  bool use = cl && o.reuse != DetectReuse::Off;
+  if (use && o.reuse == DetectReuse::Auto && cl->paused > 0) {
+    cl->paused--;
+    use = false;
+  }
+  if (use) {
+    // The skin: by option, or skin_steps steps of the fastest body (2 v_max dt = range -
+    // margin), at least the margin, at most skin_max r_max; in a periodic box the search
+    // with the skin must still see two cells across the period.
+    const double rmax = p.max_radius();
+    double skin = o.skin > 0 ? o.skin : std::max(o.skin_steps * (range - o.margin), o.margin);
+    skin = std::min(skin, o.skin_max * rmax);
+    if (s.box.periodic_x) skin = std::min(skin, 0.5 * s.box.Lx() * (1 - 1e-9) - std::max(2 * rmax + range, o.min_cell));
+    const bool reuse = candidates_usable(s, *cl, range);
+    if (!reuse && !(skin > 0)) use = false;
+    if (use && !reuse) {
+      PetscCall(build_candidates(s, *cl, range, skin, o.min_cell, ws));
+      if (o.reuse == DetectReuse::Auto && ++cl->consecutive_builds >= o.reuse_backoff_builds) {
+        cl->paused = o.reuse_backoff_steps;
+        cl->consecutive_builds = 0;
+      }
+    } else if (use) {
+      cl->reuses++;
+      cl->consecutive_builds = 0;
+    }
+    if (use && emit_candidates(s, *cl, range, o.min_cell, st, sink)) {
+      if (st) { st->candidates = (PetscInt)cl->a.size(); st->reused = reuse; st->built = !reuse; }
+      PetscFunctionReturn(0);
+    }
+    if (use) {  // the sort key does not fit: the full search
+      c.clear();
+      cl->invalidate();
+    }
+  }
+  if (cl) {
+    cl->invalidate();
+    cl->fresh++;
+  }
+  PetscCall(scan_pairs(s, range, o.min_cell, st, sink, ws));
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                               DetectStats *st, DetectWorkspace *ws)
+                               DetectStats *st, DetectWorkspace *ws, CandidateList *cl)
 {
   PetscFunctionBeginUser;
   AllSink sink{c.pp};
-  PetscCall(detect_pairs(s, c, o, range, st, sink, ws));
+  PetscCall(detect_pairs(s, c, o, range, st, sink, ws, cl));
   detect_walls(s, range, c.pw, s.p.size());
   c.pp.n_owned = c.pp.size();
   c.pw.n_owned = c.pw.size();
@@ -278,7 +526,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
 }
 
 PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOptions &o, double range,
-                                     DetectStats *st, PairOwnership &own, DetectWorkspace *ws)
+                                     DetectStats *st, PairOwnership &own, DetectWorkspace *ws, CandidateList *cl)
 {
   PetscFunctionBeginUser;
   PetscCheck(own.owner, PETSC_COMM_SELF, PETSC_ERR_ARG_NULL, "detect_contacts_owned without an owner function");
@@ -286,7 +534,7 @@ PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOp
   own.boundary_rows.clear();
   own.foreign.clear();
   OwnSink sink{c.pp, own};
-  PetscCall(detect_pairs(s, c, o, range, st, sink, ws));
+  PetscCall(detect_pairs(s, c, o, range, st, sink, ws, cl));
   ContactList &pp = c.pp, &f = own.foreign;
   pp.n_owned = pp.size();
   pp.row.insert(pp.row.end(), f.row.begin(), f.row.end());

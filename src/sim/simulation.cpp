@@ -63,7 +63,7 @@ PetscErrorCode Simulation::detect_and_assemble()
   if (decomposer) PetscCall(decomposer->detect(*this, range, cell, &ds));
   else {
     if (sort_interval > 0 && scene.step % sort_interval == 0) sort_particles_by_cell(scene, cell);
-    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds, &detect_ws));
+    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds, &detect_ws, &candidates));
     if (detect_opts.warm_start) memory.recall(contacts);
   }
   PetscCall(PetscLogEventEnd(ev_->detect, 0, 0, 0, 0));

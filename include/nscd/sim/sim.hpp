@@ -56,6 +56,7 @@ public:
   SolverOptions solver;
   DetectOptions detect_opts;
   DetectWorkspace detect_ws;  // the detection's cell lists, kept between steps
+  CandidateList candidates;   // the pair candidates reused between steps (detect_opts.reuse)
   StepRecord last;
   PetscInt sort_interval = 20;   // steps between spatial re-sorts of the particles
   // A diverged solve (growing error, NaN or Inf) leaves garbage velocities: by default
