@@ -158,15 +158,21 @@ struct Grid {
   PetscInt cy(double y) const { return std::clamp((PetscInt)std::floor((y - y0) / ay), (PetscInt)0, ny_all - 1) - j0; }
 };
 
+constexpr double kHuge = 1e300;
+
 Grid make_grid(const Scene &s, double cell)
 {
   const Particles &p = s.p;
   Grid g;
   double ylo = s.box.ylo, yhi = s.box.yhi, xlo = s.box.xlo, xhi = s.box.xhi;
+  // The particles' own extent (the window below) and the box's with them (the grid).
+  double pxlo = kHuge, pxhi = -kHuge, pylo = kHuge, pyhi = -kHuge;
   for (PetscInt k = 0; k < p.size(); ++k) {
-    ylo = std::min(ylo, p.y[k]); yhi = std::max(yhi, p.y[k]);
-    if (!s.box.periodic_x) { xlo = std::min(xlo, p.x[k]); xhi = std::max(xhi, p.x[k]); }
+    pylo = std::min(pylo, p.y[k]); pyhi = std::max(pyhi, p.y[k]);
+    if (!s.box.periodic_x) { pxlo = std::min(pxlo, p.x[k]); pxhi = std::max(pxhi, p.x[k]); }
   }
+  ylo = std::min(ylo, pylo); yhi = std::max(yhi, pyhi);
+  if (!s.box.periodic_x) { xlo = std::min(xlo, pxlo); xhi = std::max(xhi, pxhi); }
   g.periodic = s.box.periodic_x;
   g.x0 = xlo; g.y0 = ylo;
   const double Lx = std::max(xhi - xlo, cell), Ly = std::max(yhi - ylo, cell);
@@ -181,12 +187,12 @@ Grid make_grid(const Scene &s, double cell)
   g.nx_all = g.ncx;
   g.ny_all = g.ncy;
   if (p.size() > 0) {
-    PetscInt ilo = g.nx_all, ihi = -1, jlo = g.ny_all, jhi = -1;
-    for (PetscInt k = 0; k < p.size(); ++k) {
-      const PetscInt i = g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]), j = g.cy(p.y[k]);
-      ilo = std::min(ilo, i); ihi = std::max(ihi, i);
-      jlo = std::min(jlo, j); jhi = std::max(jhi, j);
-    }
+    // The window: cx and cy are monotone in x and y (floor, clamp and the correctly
+    // rounded subtraction and division are), so the cells of the extreme coordinates bound
+    // every particle's cell: no second pass over the particles.
+    PetscInt ilo = 0, ihi = g.nx_all - 1;
+    if (!g.periodic) { ilo = g.cx(pxlo); ihi = g.cx(pxhi); }
+    const PetscInt jlo = g.cy(pylo), jhi = g.cy(pyhi);
     if (!g.periodic) {
       g.i0 = ilo;
       g.ncx = ihi - ilo + 1;
@@ -319,11 +325,10 @@ int bits_for(std::uint64_t v)
 // neighbours is not passed, as the full search does not test it. false: the sort key does
 // not fit in 64 bits (then nothing was passed).
 template <class Sink>
-bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min_cell, DetectStats *st, Sink &sink)
+bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min_cell, double rmax, DetectStats *st, Sink &sink)
 {
   const Particles &p = s.p;
   const PetscInt n = p.size();
-  const double rmax = p.max_radius();
   const double cell = std::max(2 * rmax + range, min_cell);
   if (st) { st->range = range; st->pairs_tested = (PetscInt)cl.a.size(); }
   if (n == 0) return true;
@@ -331,24 +336,26 @@ bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min
   const std::uint64_t slots = (std::uint64_t)g.ncx * (std::uint64_t)g.ncy * 5;
   const int nb = bits_for((std::uint64_t)n);
   if (bits_for(slots) + 2 * nb > 64) return false;
-  std::vector<PetscInt> &cellof = cl.cellof;
-  cellof.resize(n);
-  for (PetscInt k = 0; k < n; ++k) cellof[k] = g.cy(p.y[k]) * g.ncx + g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
-  const int sx[4] = {1, -1, 0, 1}, sy[4] = {0, 1, 1, 1};
-  // The slot (1..4) by which cell ca visits cell cb, 0 when it does not.
-  auto visits = [&](PetscInt ca, PetscInt cb) -> int {
-    const PetscInt xa = ca % g.ncx, ya = ca / g.ncx;
-    if (g.ncx == 1 && g.periodic) return cb == (ya + 1) * g.ncx ? 3 : 0;
-    for (int k = 0; k < 4; ++k) {
-      PetscInt nx = xa + sx[k];
-      const PetscInt ny = ya + sy[k];
-      if (ny >= g.ncy) continue;
-      if (nx < 0 || nx >= g.ncx) {
-        if (!g.periodic) continue;
-        nx = (nx + g.ncx) % g.ncx;
-      }
-      if (ny * g.ncx + nx == cb) return k + 1;
+  std::vector<PetscInt> &cellx = cl.cellx, &celly = cl.celly;
+  cellx.resize(n);
+  celly.resize(n);
+  for (PetscInt k = 0; k < n; ++k) {
+    cellx[k] = g.cx(s.box.periodic_x ? s.box.wrap_x(p.x[k]) : p.x[k]);
+    celly[k] = g.cy(p.y[k]);
+  }
+  // The slot (1..4: east, north-west, north, north-east) by which the cell (xa, ya) visits
+  // the cell (xb, yb) in scan_pairs, 0 when it does not.
+  const PetscInt ncx = g.ncx;
+  const bool column = g.ncx == 1 && g.periodic;  // a single periodic column: only north
+  auto visits = [&](PetscInt xa, PetscInt ya, PetscInt xb, PetscInt yb) -> int {
+    if (column) return yb == ya + 1 ? 3 : 0;
+    PetscInt dx = xb - xa;
+    if (g.periodic) {
+      if (dx == ncx - 1) dx = -1;
+      else if (dx == 1 - ncx) dx = 1;
     }
+    if (yb == ya) return dx == 1 ? 1 : 0;
+    if (yb == ya + 1 && dx >= -1 && dx <= 1) return (int)dx + 3;
     return 0;
   };
   std::vector<CandidateList::Rec> &rec = cl.rec;
@@ -360,14 +367,14 @@ bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min
     const double dx = s.box.dx(p.x[b], p.x[a]), dy = p.y[b] - p.y[a];
     const double lim = p.r[a] + p.r[b] + range;
     if (dx * dx + dy * dy >= lim * lim) continue;
-    const PetscInt ca = cellof[a], cb = cellof[b];
+    const PetscInt xa = cellx[a], ya = celly[a], xb = cellx[b], yb = celly[b];
     std::uint64_t cc, slot, first, second;
-    if (ca == cb) {
-      cc = ca; slot = 0; first = std::min(a, b); second = std::max(a, b);
-    } else if (int k = visits(ca, cb)) {
-      cc = ca; slot = k; first = a; second = b;
-    } else if (int k2 = visits(cb, ca)) {
-      cc = cb; slot = k2; first = b; second = a;
+    if (xa == xb && ya == yb) {
+      cc = (std::uint64_t)(ya * ncx + xa); slot = 0; first = std::min(a, b); second = std::max(a, b);
+    } else if (int k = visits(xa, ya, xb, yb)) {
+      cc = (std::uint64_t)(ya * ncx + xa); slot = k; first = a; second = b;
+    } else if (int k2 = visits(xb, yb, xa, ya)) {
+      cc = (std::uint64_t)(yb * ncx + xb); slot = k2; first = b; second = a;
     } else continue;
     rec.push_back({((cc * 5 + slot) << (2 * nb)) | (first << nb) | second, q});
   }
@@ -379,7 +386,7 @@ bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min
 
 // Is the list still valid for a search with this range (CandidateList)? Follows permuted
 // or departed particles by gid (remap); false when a particle is new or may have moved too far.
-bool candidates_usable(const Scene &s, CandidateList &cl, double range)
+bool candidates_usable(const Scene &s, CandidateList &cl, double range, double rmax)
 {
   const Particles &p = s.p;
   const PetscInt n = p.size();
@@ -423,7 +430,7 @@ bool candidates_usable(const Scene &s, CandidateList &cl, double range)
   }
   cl.max_disp = D;
   // The list holds the pairs with gap_b < range_b + skin (up to rounding: the margin).
-  const double margin = 1e-9 * std::max(1.0, p.max_radius());
+  const double margin = 1e-9 * std::max(1.0, rmax);
   if (!(range + 2 * D + margin <= cl.range + cl.skin)) { cl.rebuild_moved++; return false; }
   return true;
 }
@@ -482,7 +489,7 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
     double skin = o.skin > 0 ? o.skin : std::max(o.skin_steps * (range - o.margin), o.margin);
     skin = std::min(skin, o.skin_max * rmax);
     if (s.box.periodic_x) skin = std::min(skin, 0.5 * s.box.Lx() * (1 - 1e-9) - std::max(2 * rmax + range, o.min_cell));
-    const bool reuse = candidates_usable(s, *cl, range);
+    const bool reuse = candidates_usable(s, *cl, range, rmax);
     if (!reuse && !(skin > 0)) use = false;
     if (use && !reuse) {
       PetscCall(build_candidates(s, *cl, range, skin, o.min_cell, ws));
@@ -494,7 +501,7 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
       cl->reuses++;
       cl->consecutive_builds = 0;
     }
-    if (use && emit_candidates(s, *cl, range, o.min_cell, st, sink)) {
+    if (use && emit_candidates(s, *cl, range, o.min_cell, rmax, st, sink)) {
       if (st) { st->candidates = (PetscInt)cl->a.size(); st->reused = reuse; st->built = !reuse; }
       PetscFunctionReturn(0);
     }

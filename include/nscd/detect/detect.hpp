@@ -117,7 +117,7 @@ struct CandidateList {
   std::vector<std::int32_t> newidx;
   struct Rec { std::uint64_t key; PetscInt src; };
   std::vector<Rec> rec, rec_tmp;
-  std::vector<PetscInt> cellof;
+  std::vector<PetscInt> cellx, celly;
 };
 
 // Largest speed |v| + |w| r of the given particles, and of the walls.
