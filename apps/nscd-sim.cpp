@@ -50,6 +50,8 @@ struct RunOptions {
   char csv[PETSC_MAX_PATH_LEN] = "";
   char load[PETSC_MAX_PATH_LEN] = "";
   PetscInt measure_every = 10;
+  PetscBool measure_every_set = PETSC_FALSE;
+  char measure[16] = "auto";     // -cd_measure auto|all|none
   double stripe_dy = 1.0;
   double steady_fraction = 0.5;  // -cd_steady fraction: averages use the last (1 - f) of the steps
   char steady[16] = "auto";      // auto: detect the steady state; fraction: -cd_steady_fraction
@@ -76,7 +78,8 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCall(PetscOptionsString("-cd_summary", "JSON summary file", "", o->summary, o->summary, sizeof(o->summary), &set));
   PetscCall(PetscOptionsString("-cd_csv", "Per-step CSV (default: <output>.csv when -cd_output is set)", "", o->csv, o->csv, sizeof(o->csv), &set));
   PetscCall(PetscOptionsString("-cd_load", "Restart from the last snapshot of this HDF5 file (scene options still set the material; walls from the file unless -cd_mu_wall/-cd_wall_mass/-cd_velocity are given)", "", o->load, o->load, sizeof(o->load), &set));
-  PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &set));
+  PetscCall(NscdOptionsInt("-cd_measure_every", "Steps between measurements (stress, mu_eff, profiles)", "", o->measure_every, &o->measure_every, &o->measure_every_set));
+  PetscCall(PetscOptionsString("-cd_measure", "The measurements of thesis 5.4 (stripe profiles, mu_eff, nu, I, wall forces, Z, f(phi); the CSV's measurement columns and the summary's time averages): all, none, or auto (all when the scene is sheared, i.e. a wall moves along itself, or -cd_measure_every is given; none otherwise)", "", o->measure, o->measure, sizeof(o->measure), &set));
   PetscCall(NscdOptionsReal("-cd_stripe_dy", "Height of the measurement stripes", "", o->stripe_dy, &o->stripe_dy, &set));
   PetscBool steady_set = PETSC_FALSE;
   PetscCall(PetscOptionsString("-cd_steady", "Start of the time averages: auto (the measured steady state: no drift or trend of nu, mu_eff and I_bulk over successive windows within their error, and a steady part of at least 100 of their autocorrelation times) or fraction (after -cd_steady_fraction of the steps; the default when only -cd_steady_fraction is given)", "", o->steady, o->steady, sizeof(o->steady), &steady_set));
@@ -103,6 +106,7 @@ PetscErrorCode ReadRunOptions(RunOptions *o, Simulation *sim)
   PetscCheck(o->steps >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steps %" PetscInt_FMT " must be >= 0", o->steps);
   PetscCheck(o->output_every >= 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_output_every must be >= 0");
   PetscCheck(o->measure_every >= 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_measure_every must be >= 1");
+  PetscCheck(!std::strcmp(o->measure, "auto") || !std::strcmp(o->measure, "all") || !std::strcmp(o->measure, "none"), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_measure %s: auto, all or none", o->measure);
   PetscCheck(o->stripe_dy > 0, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_stripe_dy must be positive");
   PetscCheck(o->steady_fraction >= 0 && o->steady_fraction < 1, PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady_fraction must lie in [0, 1)");
   PetscCheck(!std::strcmp(o->steady, "auto") || !std::strcmp(o->steady, "fraction"), PETSC_COMM_WORLD, PETSC_ERR_ARG_OUTOFRANGE, "-cd_steady %s: auto or fraction", o->steady);
@@ -157,6 +161,7 @@ struct RunState {
   PetscInt k = 0;                   // the step of this run just done (0-based)
   StepMeasures m;                   // this step's measurements
   double t_output = 0, t_measure = 0; // seconds in the snapshots and the measurements so far
+  bool measuring = true;            // -cd_measure: the measurements are taken (decided at set-up)
   // Set up with the scene: the compression that prepared it, the inertial number's mass
   // (thesis Eq. 3.3: the largest disk) and the bulk margin h (clipped to Ly / 3 in a thin
   // cell), decided once from the start.
@@ -224,7 +229,7 @@ public:
     const RunOptions &ro = run.ro;
     Simulation &sim = run.sim;
     StepMeasures &m = run.m;
-    const bool measure = (run.k + 1) % ro.measure_every == 0 || run.last_step();
+    const bool measure = run.measuring && ((run.k + 1) % ro.measure_every == 0 || run.last_step());
     if (!measure) PetscFunctionReturn(0);
     const double t0 = MPI_Wtime();
     PetscCall(PetscLogEventBegin(run.ev->measure, 0, 0, 0, 0));
@@ -521,6 +526,13 @@ PetscErrorCode SetUpScene(SceneParams &sp, const DecomposeOptions &dopt, RunStat
   run.dist = dist->get();
   // The inertial number's mass (thesis Eq. 3.3: the largest disk) and the bulk margin h,
   // clipped to Ly / 3 in a thin cell (decided once, from the height at the start).
+  // -cd_measure auto: the measurements are the point of a sheared run (a wall moving along
+  // itself, or a velocity ramp) or of an explicit -cd_measure_every; other scenes skip them.
+  {
+    bool sheared = ro.velocity_ramp > 0;
+    for (const Wall &wl : sim.scene.walls) sheared = sheared || wl.v_tangent != 0;
+    run.measuring = !std::strcmp(ro.measure, "all") || (!std::strcmp(ro.measure, "auto") && (sheared || ro.measure_every_set));
+  }
   run.m_largest = largest_disk_mass(sim.scene, PETSC_COMM_WORLD);
   const double Ly0 = sample_region(sim.scene).height();
   run.bulk_h = bulk_margin(ro.bulk_margin, Ly0);
@@ -561,7 +573,7 @@ PetscErrorCode Summary(const RunState &run, const DecomposeOptions &dopt, const 
     .add("error_siconos_last", sim.last.solve.error_siconos).add("error_signorini_last", sim.last.solve.error_signorini).add("max_penetration", sim.last.max_penetration)
     .add("max_coulomb_violation", sim.last.max_coulomb).add("time_detect", sim.time_detect).add("time_assemble", sim.time_assemble)
     .add("time_solve", sim.time_solve).add("time_integrate", sim.time_integrate).add("time_output", run.t_output)
-    .add("time_measure", run.t_measure).add("time_total", run.time_total).add("time_sweeps", sim.time_sweeps)
+    .add("time_measure", run.t_measure).add("measurements_taken", run.measuring).add("time_total", run.time_total).add("time_sweeps", sim.time_sweeps)
     .add("time_exchange", sim.time_exchange).add("time_sweeps_max", tmax[0]).add("time_sweeps_min", tmin[0])
     .add("time_exchange_max", tmax[1]).add("time_exchange_min", tmin[1])
     .add("contact_updates", sim.contact_updates).add("ns_per_contact_update", ns).add("git_rev", git_revision())
@@ -715,6 +727,10 @@ PetscErrorCode Run()
     run.m = StepMeasures();
     if (ro.from_scratch) sim.clear_impulses();
     if (ro.velocity_ramp > 0) ramp.apply(sim.scene, sim.scene.time + sim.scene.dt);  // the speed at the end of the step
+    // The step's diagnostics (penetration, Coulomb violation, global contact counts: two
+    // reductions and a pass over the contacts) only for a step whose values are written:
+    // a CSV row, a progress line, the summary's last step.
+    sim.diagnose = ro.csv[0] || k + 1 == ro.steps || (!ro.quiet && k % std::max<PetscInt>(1, ro.steps / 10) == 0);
     PetscCall(sim.step());
     if (sim.last.solve.status != SolveStatus::Converged) ++run.not_converged;
     for (const auto &r : recorders) PetscCall(r->solved(run));

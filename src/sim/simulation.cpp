@@ -162,9 +162,14 @@ PetscErrorCode Simulation::step()
     PetscCall(PetscLogEventEnd(ev_->integrate, 0, 0, 0, 0));
   }
   last.t_integrate = MPI_Wtime() - t0;
-  PetscCall(PetscLogEventBegin(ev_->diagnostics, 0, 0, 0, 0));
-  PetscCall(diagnostics());
-  PetscCall(PetscLogEventEnd(ev_->diagnostics, 0, 0, 0, 0));
+  if (diagnose || last.solve.status == SolveStatus::Diverged) {
+    PetscCall(PetscLogEventBegin(ev_->diagnostics, 0, 0, 0, 0));
+    PetscCall(diagnostics());
+    PetscCall(PetscLogEventEnd(ev_->diagnostics, 0, 0, 0, 0));
+  } else {
+    last.max_penetration = last.max_coulomb = NAN;
+    last.contacts = last.active = -1;
+  }
   last.step = scene.step;
   last.time = scene.time;
   time_detect += last.t_detect;

@@ -25,7 +25,7 @@ struct DetectOptions {
   // CandidateList, rebuilt only when a body may have closed a gap the list does not hold),
   // auto (on, but a rank whose list was rebuilt at every one of the last
   // reuse_backoff_builds steps searches without a skin for reuse_backoff_steps steps).
-  DetectReuse reuse = DetectReuse::Off;
+  DetectReuse reuse = DetectReuse::Auto;
   double skin = 0;           // -cd_detect_skin: > 0 fixed; 0: from the velocities (skin_steps)
   double skin_steps = 10;    // -cd_detect_skin_steps: skin = this many steps of 2 v_max dt
   double skin_max = 1;       // -cd_detect_skin_max: the skin is at most this times r_max

@@ -65,6 +65,9 @@ public:
   // anyway (the pre-2026-12-14 behaviour; a NaN then spreads through the scene).
   bool hold_on_divergence = true;
   Decomposer *decomposer = nullptr;  // distributed runs (not owned)
+  // false: step() skips its diagnostics (last.max_penetration, max_coulomb: NaN; contacts,
+  // active: -1); an app sets it per step when nothing reads them.
+  bool diagnose = true;
   // Totals over the run.
   double time_detect = 0, time_assemble = 0, time_solve = 0, time_integrate = 0;
   double time_sweeps = 0, contact_updates = 0;
