@@ -9,7 +9,8 @@
 //  * one rank, against the O(N^2) brute force: a body moved by more than half the skin
 //    toward another forces a rebuild and the new pair is found; moves within half the skin
 //    keep the list and still find every pair; a re-sort of the particles (remap by id) and
-//    a particle that was not there at the build (rebuild) keep the contacts exact.
+//    particles that were not there at the build (taken in, or a rebuild when many) keep the
+//    contacts exact.
 // All assertions are collective (nscd_test.hpp).
 #include "nscd/decompose/distribute.hpp"
 #include "nscd/scenes/scenes.hpp"
@@ -272,20 +273,45 @@ TEST(DetectReuse, RandomMovesMatchBruteForce)
   EXPECT_GT(cl.builds, 2);
   EXPECT_GT(cl.reuses, 100);
   EXPECT_GT(cl.remaps, 0);
-  // A particle that was not there at the build: a rebuild.
+  // A particle that was not there at the build (a new ghost): taken into the list with its
+  // pairs, no rebuild; it moves on with the others and its pairs stay exact.
   const PetscInt b = cl.builds;
-  s.p.add_disk(100000, s.p.x[0] + 1.0, s.p.y[0], 0.5, 1.0);
+  s.p.add_disk(100000, s.p.x[0] + 1.0 + 0.5 * range, s.p.y[0], 0.5, 1.0);
+  s.p.add_disk(100001, s.p.x[0], s.p.y[0] + 1.0 + 0.5 * range, 0.5, 1.0);
   ASSERT_EQ(detect_contacts(s, c, o, range, nullptr, nullptr, &cl), 0);
   detect_brute_force(s, ref, range);
-  EXPECT_EQ(cl.builds, b + 1);
-  EXPECT_EQ(cl.rebuild_new, 1);
+  EXPECT_EQ(cl.inserted, 2);
   EXPECT_TRUE(KeyGaps(c) == KeyGaps(ref));
+  bool after_ok = true;
+  for (int step = 0; step < 20; ++step) {
+    for (PetscInt k = 0; k < s.p.size(); ++k) {
+      s.p.x[k] += 0.004 * N(rng);
+      s.p.y[k] += 0.004 * N(rng);
+    }
+    ASSERT_EQ(detect_contacts(s, c, o, range, nullptr, nullptr, &cl), 0);
+    detect_brute_force(s, ref, range);
+    after_ok = after_ok && KeyGaps(c) == KeyGaps(ref);
+  }
+  EXPECT_TRUE(after_ok);
+  // Many new particles at once (more than n / 8): a rebuild.
+  const PetscInt nb = cl.builds, n0 = s.p.size();
+  for (PetscInt k = 0; k < n0 / 4; ++k) s.p.add_disk(200000 + k, s.p.x[k] + 0.3, s.p.y[k] + 0.3, 0.3, 1.0);
+  ASSERT_EQ(detect_contacts(s, c, o, range, nullptr, nullptr, &cl), 0);
+  detect_brute_force(s, ref, range);
+  EXPECT_EQ(cl.builds, nb + 1);
+  EXPECT_GE(cl.rebuild_new, 1);
+  EXPECT_TRUE(KeyGaps(c) == KeyGaps(ref));
+  s.p.resize(n0);
+  s.p.n_native = n0;
+  ASSERT_EQ(detect_contacts(s, c, o, range, nullptr, nullptr, &cl), 0);
   // A particle removed (it left the rank): the list is remapped, not rebuilt.
   s.p.copy(0, s.p, s.p.size() - 1);
   s.p.resize(s.p.size() - 1);
   s.p.n_native = s.p.size();
+  const PetscInt b2 = cl.builds;
   ASSERT_EQ(detect_contacts(s, c, o, range, nullptr, nullptr, &cl), 0);
   detect_brute_force(s, ref, range);
-  EXPECT_EQ(cl.builds, b + 1);
+  EXPECT_EQ(cl.builds, b2);
   EXPECT_TRUE(KeyGaps(c) == KeyGaps(ref));
+  EXPECT_GE(b2, b);
 }

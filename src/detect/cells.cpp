@@ -384,28 +384,87 @@ bool emit_candidates(const Scene &s, CandidateList &cl, double range, double min
   return true;
 }
 
+// The pairs of the particles fresh[] (new in the list, their baseline now) with every
+// local particle, gap below R: one cell search around each (cells of 2 r_max + R, so the
+// 3 x 3 block around its cell holds every partner). A pair of two new particles is added
+// once (from the one with the smaller index).
+void insert_candidates(const Scene &s, CandidateList &cl, const std::vector<PetscInt> &fresh, double R, double rmax, DetectWorkspace &ws)
+{
+  const Particles &p = s.p;
+  const PetscInt n = p.size();
+  const Grid g = make_grid(s, 2 * rmax + R);
+  bin_by_cell(s, g, n, ws.cellof, ws.start, ws.idx, ws.fill);
+  std::vector<char> &is_new = cl.is_new;
+  is_new.assign(n, 0);
+  for (PetscInt q : fresh) is_new[q] = 1;
+  PetscInt cells[9];
+  for (PetscInt q : fresh) {
+    const PetscInt cq = ws.cellof[q], xq = cq % g.ncx, yq = cq / g.ncx;
+    int nc = 0;
+    for (PetscInt dy = -1; dy <= 1; ++dy)
+      for (PetscInt dx = -1; dx <= 1; ++dx) {
+        PetscInt x = xq + dx;
+        const PetscInt y = yq + dy;
+        if (y < 0 || y >= g.ncy) continue;
+        if (x < 0 || x >= g.ncx) {
+          if (!g.periodic) continue;
+          x = (x + g.ncx) % g.ncx;
+        }
+        const PetscInt c = y * g.ncx + x;
+        if (std::find(cells, cells + nc, c) == cells + nc) cells[nc++] = c;  // a narrow period wraps onto one cell
+      }
+    for (int t = 0; t < nc; ++t)
+      for (PetscInt e = ws.start[cells[t]]; e < ws.start[cells[t] + 1]; ++e) {
+        PetscInt a = q, b = ws.idx[e];
+        if (b == q || (is_new[b] && b < q)) continue;
+        if (p.gid[a] > p.gid[b]) std::swap(a, b);
+        const double ddx = s.box.dx(p.x[b], p.x[a]), ddy = p.y[b] - p.y[a];
+        const double lim = p.r[a] + p.r[b] + R;
+        if (ddx * ddx + ddy * ddy >= lim * lim) continue;
+        cl.a.push_back((std::int32_t)a);
+        cl.b.push_back((std::int32_t)b);
+      }
+  }
+}
+
 // Is the list still valid for a search with this range (CandidateList)? Follows permuted
-// or departed particles by gid (remap); false when a particle is new or may have moved too far.
-bool candidates_usable(const Scene &s, CandidateList &cl, double range, double rmax)
+// or departed particles by gid (remap) and takes in new ones (a migrant, a new ghost):
+// false when too many are new or a particle may have moved too far (rebuild).
+//   A particle k entering the list at step t1 gets its baseline x_k(t1); a pair (k, j) with
+// gap_t1 < range_b + skin + D(t1) enters with it, D(t1) = max_j D_j at t1 (j's baseline may
+// be older). Later, gap_t >= gap_t1 - |x_k(t) - x_k(t1)| - |x_j(t) - x_j(t1)| >= gap_t1 -
+// D_k(t) - D_j(t) - D_j(t1), so a pair with gap_t < range is in the list while range + 2 D(t)
+// <= range_b + skin, the same test as for the pairs of the build.
+bool candidates_usable(const Scene &s, CandidateList &cl, double range, double rmax, DetectWorkspace *ws)
 {
   const Particles &p = s.p;
   const PetscInt n = p.size();
   if (!cl.valid) return false;
   const bool same = (size_t)n == cl.gid.size() && std::equal(cl.gid.begin(), cl.gid.end(), p.gid.begin());
   if (!same && !cl.remappable) { cl.rebuild_new++; return false; }
+  std::vector<PetscInt> &fresh = cl.fresh_idx;
+  fresh.clear();
   if (!same) {
-    // Remap: the build index of every particle here, by gid.
+    // Remap: the build index of every particle here, by gid (-1: new).
     std::vector<std::int32_t> &slot = cl.slot;
-    std::vector<std::int32_t> from(n);
+    std::vector<std::int32_t> &from = cl.from;
+    from.resize(n);
     for (PetscInt k = 0; k < n; ++k) {
       const PetscInt gk = p.gid[k];
-      const std::int32_t old = gk >= 0 && (size_t)gk < slot.size() ? slot[gk] : -1;
-      if (old < 0) { cl.rebuild_new++; return false; }
+      if (gk < 0) { cl.rebuild_new++; return false; }
+      const std::int32_t old = (size_t)gk < slot.size() ? slot[gk] : -1;
       from[k] = old;
+      if (old < 0) fresh.push_back(k);
     }
+    // Many new particles: a rebuild costs about as much as their searches.
+    if ((PetscInt)fresh.size() > n / 8 + 8) { cl.rebuild_new++; return false; }
     std::vector<std::int32_t> &newidx = cl.newidx;
     newidx.assign(cl.gid.size(), -1);
-    for (PetscInt k = 0; k < n; ++k) newidx[from[k]] = (std::int32_t)k;
+    for (PetscInt k = 0; k < n; ++k)
+      if (from[k] >= 0) {
+        if (newidx[from[k]] >= 0) { cl.rebuild_new++; return false; }  // a gid held twice
+        newidx[from[k]] = (std::int32_t)k;
+      }
     size_t m = 0;
     for (size_t q = 0; q < cl.a.size(); ++q) {
       const std::int32_t a = newidx[cl.a[q]], b = newidx[cl.b[q]];
@@ -414,12 +473,24 @@ bool candidates_usable(const Scene &s, CandidateList &cl, double range, double r
     }
     cl.a.resize(m);
     cl.b.resize(m);
-    std::vector<double> nx(n), ny(n), nr(n);
-    for (PetscInt k = 0; k < n; ++k) { nx[k] = cl.x[from[k]]; ny[k] = cl.y[from[k]]; nr[k] = cl.r[from[k]]; }
+    std::vector<double> &nx = cl.tmp_x, &ny = cl.tmp_y, &nr = cl.tmp_r;
+    nx.resize(n); ny.resize(n); nr.resize(n);
+    for (PetscInt k = 0; k < n; ++k) {
+      const bool old = from[k] >= 0;
+      nx[k] = old ? cl.x[from[k]] : p.x[k];
+      ny[k] = old ? cl.y[from[k]] : p.y[k];
+      nr[k] = old ? cl.r[from[k]] : p.r[k];
+    }
     cl.x.swap(nx); cl.y.swap(ny); cl.r.swap(nr);
     for (PetscInt gk : cl.gid) slot[gk] = -1;
     cl.gid.assign(p.gid.begin(), p.gid.begin() + n);
-    for (PetscInt k = 0; k < n; ++k) slot[cl.gid[k]] = (std::int32_t)k;
+    PetscInt gmax = -1;
+    for (PetscInt k : fresh) gmax = std::max(gmax, cl.gid[k]);
+    if ((PetscInt)slot.size() < gmax + 1) slot.resize(gmax + 1, -1);
+    for (PetscInt k = 0; k < n; ++k) {
+      if (slot[cl.gid[k]] >= 0) { cl.valid = false; cl.rebuild_new++; return false; }  // a new gid held twice
+      slot[cl.gid[k]] = (std::int32_t)k;
+    }
     cl.remaps++;
   }
   double D = 0;
@@ -432,6 +503,11 @@ bool candidates_usable(const Scene &s, CandidateList &cl, double range, double r
   // The list holds the pairs with gap_b < range_b + skin (up to rounding: the margin).
   const double margin = 1e-9 * std::max(1.0, rmax);
   if (!(range + 2 * D + margin <= cl.range + cl.skin)) { cl.rebuild_moved++; return false; }
+  if (!fresh.empty()) {
+    DetectWorkspace local;
+    insert_candidates(s, cl, fresh, cl.range + cl.skin + D + margin, rmax, ws ? *ws : local);
+    cl.inserted += (PetscInt)fresh.size();
+  }
   return true;
 }
 
@@ -489,7 +565,7 @@ PetscErrorCode detect_pairs(const Scene &s, Contacts &c, const DetectOptions &o,
     double skin = o.skin > 0 ? o.skin : std::max(o.skin_steps * (range - o.margin), o.margin);
     skin = std::min(skin, o.skin_max * rmax);
     if (s.box.periodic_x) skin = std::min(skin, 0.5 * s.box.Lx() * (1 - 1e-9) - std::max(2 * rmax + range, o.min_cell));
-    const bool reuse = candidates_usable(s, *cl, range, rmax);
+    const bool reuse = candidates_usable(s, *cl, range, rmax, ws);
     if (!reuse && !(skin > 0)) use = false;
     if (use && !reuse) {
       PetscCall(build_candidates(s, *cl, range, skin, o.min_cell, ws));

@@ -90,9 +90,11 @@ struct DetectWorkspace {
 // pairs, as long as no pair outside the list can have come within the step's range:
 //   gap_now >= gap_b - D_i - D_j, D_k = |x_k - x_k,b| + max(0, r_k - r_k,b),
 // so the list holds every pair with gap_now < range when range + 2 max_k D_k <= range_b + skin
-// (the half-skin rule; with a constant range: no body moved more than skin / 2). A local
-// particle that was not there at the build (a migrant, a new ghost) also forces a rebuild;
-// particles that left, or a re-sort that permuted them, are followed by their global ids.
+// (the half-skin rule; with a constant range: no body moved more than skin / 2). Local
+// particles that left, or a re-sort that permuted them, are followed by their global ids;
+// a local particle that was not there at the build (a migrant, a new ghost) is taken in
+// with its pairs (a cell search around it, wide enough for the displacements so far), and
+// more than n/8 of them force a rebuild.
 // The decision is per rank: the list is the rank's own and its contacts are exactly those
 // the full search would find here, so no reduction is needed.
 // The contacts come out in the full search's order (cell of the first body in the grid of
@@ -109,12 +111,16 @@ struct CandidateList {
   // gone), and why the builds happened.
   PetscInt builds = 0, reuses = 0, remaps = 0, fresh = 0;  // fresh: full searches without a list
   PetscInt rebuild_moved = 0, rebuild_new = 0;
+  PetscInt inserted = 0;           // particles taken into a kept list (new since its build)
   double max_disp = 0;             // max_k D_k at the last test
   PetscInt consecutive_builds = 0, paused = 0;  // Auto's back-off
   void invalidate() { valid = false; }
   // scratch kept between steps
   std::vector<std::int32_t> slot;  // gid -> build index, -1 when not held
-  std::vector<std::int32_t> newidx;
+  std::vector<std::int32_t> newidx, from;
+  std::vector<PetscInt> fresh_idx;
+  std::vector<char> is_new;
+  std::vector<double> tmp_x, tmp_y, tmp_r;
   struct Rec { std::uint64_t key; PetscInt src; };
   std::vector<Rec> rec, rec_tmp;
   std::vector<PetscInt> cellx, celly;
