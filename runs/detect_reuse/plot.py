@@ -74,7 +74,7 @@ for col, np_ in enumerate((1, 2)):
         ax.set_ylabel(label)
         ax.set_title("%d rank%s" % (np_, "s" if np_ > 1 else ""))
         if row == 0 and col == 0:
-            ax.legend(title="ref = 7058a50, main = branch point, off/new = this build")
+            ax.legend(title="ref = 7058a50, main = branch point, off/new = this build", fontsize=7, title_fontsize=7, loc="upper left", ncol=4)
 fig.suptitle("Reused detection (-cd_detect_reuse) and measurements only when asked (-cd_measure): medians over rounds")
 fig.tight_layout()
 fig.savefig("detect_reuse.png", dpi=110)

@@ -3,7 +3,7 @@
 # parts 3 and 4), against older builds, on 1 and 2 ranks. Writes results.csv here (one row
 # per run), then ratios.csv and detect_reuse.png (plot.py).
 #
-#   runs/detect_reuse/run.sh            # REPS=2 rounds; ~15 minutes on this machine
+#   runs/detect_reuse/run.sh            # REPS=3 rounds; ~10 minutes on this machine
 #
 # Variants (binaries): ref = 7058a50 (REF, the build the issue measured), main = the branch
 # point (MAIN), off = this build with -cd_detect_reuse off -cd_measure all (the old
@@ -18,16 +18,20 @@ cd "$(dirname "$0")"
 NEW=${NEW:-../../build/nscd-sim}
 REF=${REF:-/work/ref/build/nscd-sim}
 MAIN=${MAIN:-/tmp/nscd-main/nscd-sim}
-REPS=${REPS:-2}
+REPS=${REPS:-3}
 OUT=${OUT:-results.csv}
 T=$(mktemp -d)
+# The packing is compressed once (its preparation is not what is measured) and loaded by
+# every variant.
+PACK=${PACK:-/tmp/nscd-detect-reuse-pk4000.h5}
+[ -f "$PACK" ] || nice -n 19 "$NEW" -cd_scene packing -cd_n 4000 -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 # name|steps|scene options (-cd_lb_threshold -1: the same cuts for every variant)
 CONFIGS=(
   "gas1e4|100|-cd_scene gas -cd_n 10000"
   "gas1e5|50|-cd_scene gas -cd_n 100000"
-  "packing|50|-cd_scene packing -cd_n 4000"
-  "shear511|1000|-cd_scene shear -cd_n 511"
+  "packing|50|-cd_scene packing -cd_n 4000 -cd_load $PACK"
+  "shear511|500|-cd_scene shear -cd_n 511"
   "lattice|30|-cd_scene lattice -cd_n 10000"
 )
 VARIANTS=(ref main off new)
