@@ -72,6 +72,8 @@ static PetscErrorCode Run()
   PetscCall(DecomposeOptionsFromCommandLine(&dopt));
   SolverOptions so;
   PetscCall(SolverOptionsFromCommandLine(&so));
+  DetectOptions detect;  // -cd_detect_reuse (auto: bitwise the same contacts as a full search)
+  PetscCall(DetectOptionsFromCommandLine(&detect));
   {
     PetscBool help = PETSC_FALSE;
     PetscCall(PetscOptionsHasHelp(nullptr, &help));
@@ -141,6 +143,7 @@ static PetscErrorCode Run()
     const PetscInt copies = std::max<PetscInt>(1, (PetscInt)std::lround((double)sizes[k] / base.p.size()));
     for (const std::string &ord : orders) {
       Simulation sim;
+      sim.detect_opts = detect;
       PetscCall(SceneTileX(base, copies, &sim.scene));
       sim.solver = so;
       sim.solver.type = so.type;
