@@ -63,7 +63,7 @@ PetscErrorCode Simulation::detect_and_assemble()
   if (decomposer) PetscCall(decomposer->detect(*this, range, cell, &ds));
   else {
     if (sort_interval > 0 && scene.step % sort_interval == 0) sort_particles_by_cell(scene, cell);
-    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds, &detect_ws));
+    PetscCall(detect_contacts(scene, contacts, detect_opts, range, &ds, &detect_ws, &candidates));
     if (detect_opts.warm_start) memory.recall(contacts);
   }
   PetscCall(PetscLogEventEnd(ev_->detect, 0, 0, 0, 0));
@@ -162,9 +162,14 @@ PetscErrorCode Simulation::step()
     PetscCall(PetscLogEventEnd(ev_->integrate, 0, 0, 0, 0));
   }
   last.t_integrate = MPI_Wtime() - t0;
-  PetscCall(PetscLogEventBegin(ev_->diagnostics, 0, 0, 0, 0));
-  PetscCall(diagnostics());
-  PetscCall(PetscLogEventEnd(ev_->diagnostics, 0, 0, 0, 0));
+  if (diagnose || last.solve.status == SolveStatus::Diverged) {
+    PetscCall(PetscLogEventBegin(ev_->diagnostics, 0, 0, 0, 0));
+    PetscCall(diagnostics());
+    PetscCall(PetscLogEventEnd(ev_->diagnostics, 0, 0, 0, 0));
+  } else {
+    last.max_penetration = last.max_coulomb = NAN;
+    last.contacts = last.active = -1;
+  }
   last.step = scene.step;
   last.time = scene.time;
   time_detect += last.t_detect;
