@@ -10,6 +10,7 @@ expect_fail "coarse_slab -1.? must be >= 0" -cd_scene packing -cd_n 200 -cd_coar
 expect_fail "coarse_interval must be >= 1" -cd_scene packing -cd_n 200 -cd_coarse_slab 2 -cd_coarse_interval 0
 expect_fail "coarse_damping 1.5 must lie in" -cd_scene packing -cd_n 200 -cd_coarse_slab 2 -cd_coarse_damping 1.5
 expect_fail "do not run the coarse slab correction" -cd_scene packing -cd_n 200 -cd_coarse_slab 2 -cd_virtual_ranks 2
+expect_fail "not as the inner sweep of anderson" -cd_scene packing -cd_n 200 -cd_solver_type anderson -cd_npc_coarse_slab 2
 
 "$SIM" -cd_scene packing -cd_n 2000 -cd_lx 10 -cd_packing_prep grow -cd_steps 0 -cd_packing_save "$T/p" -cd_quiet > /dev/null || { echo "FAIL: packing"; exit 1; }
 common="-cd_load $T/p.h5 -cd_steps 1 -cd_from_scratch -cd_max_sweeps 100000 -cd_tol 1e-4 -cd_quiet"

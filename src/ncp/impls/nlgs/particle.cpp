@@ -810,7 +810,7 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   if (var == Variant::NLGS) {
     PetscCall(NscdOptionsReal("-coarse_slab", "Particle path, nlgs: coarse correction along y every -coarse_interval sweeps, slabs of this height moved as rigid bodies between the horizontal walls (0: off, the thesis's solver)", "NcpSolverSetFromOptions", o.coarse_slab, &o.coarse_slab, &set));
     PetscCall(NscdOptionsInt("-coarse_interval", "Particle path, nlgs: sweeps between coarse slab corrections", "NcpSolverSetFromOptions", o.coarse_interval, &o.coarse_interval, &set));
-    PetscCall(NscdOptionsReal("-coarse_rtol", "Particle path, nlgs: the coarse slab corrections of a solve stop once one changes no interface by more than this share of the largest interface impulse", "NcpSolverSetFromOptions", o.coarse_rtol, &o.coarse_rtol, &set));
+    PetscCall(NscdOptionsReal("-coarse_rtol", "Particle path, nlgs: the coarse slab corrections of a solve stop once one changes no interface by more than this share of the larger wall's total normal impulse", "NcpSolverSetFromOptions", o.coarse_rtol, &o.coarse_rtol, &set));
     PetscCall(NscdOptionsReal("-coarse_overlap", "Particle path, nlgs: share of the separation speed the overlaps ask for that the coarse slab correction aims at (0: the slabs brought to rest relative to each other)", "NcpSolverSetFromOptions", o.coarse_overlap, &o.coarse_overlap, &set));
     PetscCall(NscdOptionsReal("-coarse_damping", "Particle path, nlgs: share of the coarse slab correction applied, in (0, 1]", "NcpSolverSetFromOptions", o.coarse_damping, &o.coarse_damping, &set));
   }
@@ -827,6 +827,8 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   PetscCheck(o.omega >= 0 && o.omega < 2, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%somega %g must lie in [0, 2) (0: the type's default)", Sv->prefix.c_str(), o.omega);
   PetscCheck(o.boundary_omega >= 0 && o.boundary_omega <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sboundary_omega %g must lie in [0, 1] (0: automatic)", Sv->prefix.c_str(), o.boundary_omega);
   PetscCheck(o.coarse_slab >= 0, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_slab %g must be >= 0 (0: off)", Sv->prefix.c_str(), o.coarse_slab);
+  PetscCheck(o.coarse_slab == 0 || Sv->prefix.find("npc_") == std::string::npos, Sv->comm, PETSC_ERR_SUP,
+             "-%scoarse_slab: the coarse slab correction runs in nlgs' own solve, not as the inner sweep of anderson (use -cd_solver_type nlgs -cd_coarse_slab H)", Sv->prefix.c_str());
   PetscCheck(o.coarse_interval >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_interval must be >= 1", Sv->prefix.c_str());
   PetscCheck(o.coarse_damping > 0 && o.coarse_damping <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_damping %g must lie in (0, 1]", Sv->prefix.c_str(), o.coarse_damping);
   PetscCheck(o.block_size >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sblock_size must be >= 1", Sv->prefix.c_str());
