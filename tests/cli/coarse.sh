@@ -13,7 +13,7 @@ expect_fail "do not run the coarse slab correction" -cd_scene packing -cd_n 200 
 expect_fail "not as the inner sweep of anderson" -cd_scene packing -cd_n 200 -cd_solver_type anderson -cd_npc_coarse_slab 2
 
 "$SIM" -cd_scene packing -cd_n 2000 -cd_lx 10 -cd_packing_prep grow -cd_steps 0 -cd_packing_save "$T/p" -cd_quiet > /dev/null || { echo "FAIL: packing"; exit 1; }
-common="-cd_load $T/p.h5 -cd_steps 1 -cd_from_scratch -cd_max_sweeps 100000 -cd_tol 1e-4 -cd_quiet"
+common="-cd_load $T/p.h5 -cd_steps 1 -cd_from_scratch -cd_max_sweeps 100000 -cd_tol 1e-4 -cd_measure all -cd_quiet"
 "$SIM" $common -cd_summary "$T/plain.json" > /dev/null || { echo "FAIL: plain run"; fail=1; }
 "$SIM" $common -cd_coarse_slab 2 -cd_summary "$T/c1.json" > /dev/null || { echo "FAIL: coarse run"; fail=1; }
 mpiexec -n 2 --oversubscribe "$SIM" $common -cd_coarse_slab 2 -cd_summary "$T/c2.json" > /dev/null || { echo "FAIL: coarse run on 2 ranks"; fail=1; }
