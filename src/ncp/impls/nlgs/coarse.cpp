@@ -92,29 +92,32 @@ PetscErrorCode NcpCoarseSlabSetup(NcpProblem &P, double h, double rtol, CoarseSl
   }
   // The separation speed the overlaps ask for across each interface (least squares over
   // its closed crossing rows: -sum min(g/dt, 0) |n_y| / sum n_y^2); gaps ask for nothing.
-  std::vector<double> lv(2 * (S + 1), 0.0), gv(2 * (S + 1), 0.0);
-  for (PetscInt c = 0; c < pp.n_owned; ++c) {
-    const ContactRow &k = pp.row[c];
-    const BodyRow &a = P.body[k.i], &b = P.body[k.j];
-    if (!closed_row(pp, c, a.r)) continue;
-    const PetscInt sa = slab_of(*cs, a.y), sb = slab_of(*cs, b.y);
-    if (std::abs(sa - sb) != 1) continue;
-    const PetscInt s = std::max(sa, sb);
-    lv[s] += -std::min(k.bias, 0.0) * std::abs(k.ny);
-    lv[S + 1 + s] += k.ny * k.ny;
-  }
-  for (PetscInt c = 0; c < pw.n_owned; ++c) {
-    const ContactRow &k = pw.row[c];
-    if (!closed_row(pw, c, P.body[k.i].r)) continue;
-    const PetscInt sa = slab_of(*cs, P.body[k.i].y);
-    const PetscInt s = k.ny < 0 ? (sa == 0 ? 0 : -1) : (sa == S - 1 ? S : -1);
-    if (s < 0) continue;
-    lv[s] += -std::min(k.bias, 0.0) * std::abs(k.ny);
-    lv[S + 1 + s] += k.ny * k.ny;
-  }
-  if (S > 0) PetscCall(NcpSumOrdered(P.comm, lv.data(), gv.data(), (int)lv.size()));
+  // Only with -cd_coarse_overlap > 0 (V = 0 otherwise).
   cs->V.assign(S + 1, 0.0);
-  for (PetscInt s = 0; s <= S; ++s) cs->V[s] = gv[S + 1 + s] > 0 ? cs->overlap_share * gv[s] / gv[S + 1 + s] : 0.0;
+  if (cs->overlap_share > 0) {
+    std::vector<double> lv(2 * (S + 1), 0.0), gv(2 * (S + 1), 0.0);
+    for (PetscInt c = 0; c < pp.n_owned; ++c) {
+      const ContactRow &k = pp.row[c];
+      const BodyRow &a = P.body[k.i], &b = P.body[k.j];
+      if (!closed_row(pp, c, a.r)) continue;
+      const PetscInt sa = slab_of(*cs, a.y), sb = slab_of(*cs, b.y);
+      if (std::abs(sa - sb) != 1) continue;
+      const PetscInt s = std::max(sa, sb);
+      lv[s] += -std::min(k.bias, 0.0) * std::abs(k.ny);
+      lv[S + 1 + s] += k.ny * k.ny;
+    }
+    for (PetscInt c = 0; c < pw.n_owned; ++c) {
+      const ContactRow &k = pw.row[c];
+      if (!closed_row(pw, c, P.body[k.i].r)) continue;
+      const PetscInt sa = slab_of(*cs, P.body[k.i].y);
+      const PetscInt s = k.ny < 0 ? (sa == 0 ? 0 : -1) : (sa == S - 1 ? S : -1);
+      if (s < 0) continue;
+      lv[s] += -std::min(k.bias, 0.0) * std::abs(k.ny);
+      lv[S + 1 + s] += k.ny * k.ny;
+    }
+    if (S > 0) PetscCall(NcpSumOrdered(P.comm, lv.data(), gv.data(), (int)lv.size()));
+    for (PetscInt s = 0; s <= S; ++s) cs->V[s] = gv[S + 1 + s] > 0 ? cs->overlap_share * gv[s] / gv[S + 1 + s] : 0.0;
+  }
   if (n) PetscCall(NcpSumOrdered(P.comm, l.data(), g.data(), (int)n));
   cs->M.assign(g.begin(), g.begin() + S);
   cs->Q.assign(g.begin() + S, g.begin() + 2 * S);
