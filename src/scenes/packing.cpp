@@ -149,6 +149,22 @@ PetscErrorCode random_placement(const SceneParams &sp, double Lx, Geometry *g)
   PetscFunctionReturn(0);
 }
 
+// The ranks' shares of the geometry between two list builds (-cd_grow_split): every rank
+// holds every disk, but projects only the pairs whose first disk lies in its band of cell
+// rows and moves only its own disks, [lo, hi) in the list's numbering (a band of whole
+// rows: the numbering is cell order, rows bottom to top). Pairs reach at most one row up,
+// so a band's pairs touch the next rank's first row only: [hi, hi + ghost), the ghosts.
+// After a pass the ghosts' displacements are added by their owner (block Jacobi on that
+// row) and the owner's first row, [lo, lo + band), is copied back down.
+struct Split {
+  MPI_Comm comm = MPI_COMM_NULL;
+  int size = 1, rank = 0;
+  bool on = false;                 // false: every rank computes every disk (identical)
+  PetscInt lo = 0, hi = 0, band = 0, ghost = 0;
+  PetscInt row_lo = 0, row_hi = 0; // own cell rows (pair building)
+  std::vector<int> cnt, off;       // every rank's [lo, hi), for the gathers
+};
+
 // Verlet list of the pairs closer than r_i + r_j + skin, the disks renumbered in cell order
 // (rows of cells along x, bottom to top) for locality.
 struct PairList {
@@ -157,7 +173,7 @@ struct PairList {
   double H0 = 0;
 
   // extra: per-disk arrays renumbered with the disks (the heavy-ball displacements).
-  void build(Geometry &g, std::initializer_list<std::vector<double> *> extra = {})
+  void build(Geometry &g, std::initializer_list<std::vector<double> *> extra = {}, Split *split = nullptr)
   {
     const PetscInt n = g.size();
     const double cs = 1.0 + kSkin;  // >= 2 r_max + skin
@@ -188,12 +204,46 @@ struct PairList {
       for (PetscInt q = 0; q < n; ++q) t[q] = (*v)[order[q]];
       v->swap(t);
     }
+    PetscInt row_lo = 0, row_hi = ny;
+    if (split) {
+      // Bands of whole rows with about n / size disks each (at least one row each; fewer
+      // rows than ranks: no split, every rank computes everything).
+      Split &sp = *split;
+      sp.on = sp.size > 1 && ny >= sp.size;
+      sp.lo = 0;
+      sp.hi = n;
+      sp.band = sp.ghost = 0;
+      if (sp.on) {
+        std::vector<PetscInt> cut(sp.size + 1, 0);
+        cut[sp.size] = ny;
+        for (int p = 1; p < sp.size; ++p) {
+          PetscInt R = cut[p - 1] + 1;
+          while (R < ny - (sp.size - p) && start[(size_t)R * nx] < (PetscInt)((double)n * p / sp.size)) ++R;
+          cut[p] = R;
+        }
+        auto rs = [&](PetscInt row) { return start[(size_t)row * nx]; };
+        sp.cnt.resize(sp.size);
+        sp.off.resize(sp.size);
+        for (int p = 0; p < sp.size; ++p) {
+          sp.off[p] = (int)rs(cut[p]);
+          sp.cnt[p] = (int)(rs(cut[p + 1]) - rs(cut[p]));
+        }
+        row_lo = cut[sp.rank];
+        row_hi = cut[sp.rank + 1];
+        sp.lo = rs(row_lo);
+        sp.hi = rs(row_hi);
+        sp.band = rs(row_lo + 1) - sp.lo;
+        sp.ghost = sp.rank + 1 < sp.size ? rs(row_hi + 1) - sp.hi : 0;
+      }
+      sp.row_lo = row_lo;
+      sp.row_hi = row_hi;
+    }
     a.clear();
     b.clear();
-    a.reserve((size_t)(3.5 * n));
-    b.reserve((size_t)(3.5 * n));
+    a.reserve((size_t)(3.5 * n * (row_hi - row_lo) / std::max<PetscInt>(1, ny)) + 16);
+    b.reserve(a.capacity());
     const PetscInt nb_dx[4] = {1, -1, 0, 1}, nb_dy[4] = {0, 1, 1, 1};
-    for (PetscInt iy = 0; iy < ny; ++iy)
+    for (PetscInt iy = row_lo; iy < row_hi; ++iy)
       for (PetscInt ix = 0; ix < nx; ++ix) {
         const PetscInt c = iy * nx + ix;
         for (PetscInt p = start[c]; p < start[c + 1]; ++p) {
@@ -219,12 +269,13 @@ struct PairList {
     H0 = g.H;
   }
 
-  // Largest squared displacement since the build (y in the frame of H0).
-  double max_disp2(const Geometry &g) const
+  // Largest squared displacement of disks [lo, hi) since the build (y in the frame of H0).
+  double max_disp2(const Geometry &g, PetscInt lo = 0, PetscInt hi = -1) const
   {
     const double f = H0 / g.H;
     double m2 = 0;
-    for (PetscInt k = 0; k < g.size(); ++k) {
+    if (hi < 0) hi = g.size();
+    for (PetscInt k = lo; k < hi; ++k) {
       const double dx = min_image(g.x[k] - x0[k], g.Lx), dy = g.y[k] * f - y0[k];
       m2 = std::max(m2, dx * dx + dy * dy);
     }
@@ -241,9 +292,10 @@ struct PassResult {
 };
 
 // One Gauss-Seidel projection: every overlapping pair pushed apart by its overlap (half
-// each), then the walls.
-PassResult project(Geometry &g, const PairList &pl, std::vector<double> &slab_sum, std::vector<double> &slab_cnt)
+// each), then the walls (disks [lo, hi); hi < 0: every disk).
+PassResult project(Geometry &g, const PairList &pl, std::vector<double> &slab_sum, std::vector<double> &slab_cnt, PetscInt lo = 0, PetscInt hi = -1)
 {
+  if (hi < 0) hi = g.size();
   PassResult res;
   const PetscInt ns = (PetscInt)slab_sum.size();
   const double inv_h = ns / g.H;
@@ -273,10 +325,10 @@ PassResult project(Geometry &g, const PairList &pl, std::vector<double> &slab_su
     slab_sum[sl] += o;
     slab_cnt[sl] += 1;
   }
-  for (PetscInt k = 0; k < g.size(); ++k) {
-    const double lo = r[k], hi = g.H - r[k];
-    if (y[k] < lo) { res.max_overlap = std::max(res.max_overlap, lo - y[k]); y[k] = lo; }
-    else if (y[k] > hi) { res.max_overlap = std::max(res.max_overlap, y[k] - hi); y[k] = hi; }
+  for (PetscInt k = lo; k < hi; ++k) {
+    const double ylo = r[k], yhi = g.H - r[k];
+    if (y[k] < ylo) { res.max_overlap = std::max(res.max_overlap, ylo - y[k]); y[k] = ylo; }
+    else if (y[k] > yhi) { res.max_overlap = std::max(res.max_overlap, y[k] - yhi); y[k] = yhi; }
   }
   return res;
 }
@@ -287,8 +339,9 @@ PassResult project(Geometry &g, const PairList &pl, std::vector<double> &slab_su
 // bottom wall stay on it. A uniform e is an affine compression; per-slab strains let every
 // slab jam at the same overlap (a single affine factor leaves slack where the Gauss-Seidel
 // projection jams first: the bottom of the box).
-void strain_y(Geometry &g, const std::vector<double> &e)
+void strain_y(Geometry &g, const std::vector<double> &e, PetscInt lo = 0, PetscInt hi = -1)
 {
+  if (hi < 0) hi = g.size();
   const PetscInt ns = (PetscInt)e.size();
   const double h = g.H / ns;
   std::vector<double> base(ns + 1, 0.0), f(ns);
@@ -296,12 +349,74 @@ void strain_y(Geometry &g, const std::vector<double> &e)
     f[k] = std::exp(e[k]);
     base[k + 1] = base[k] + h * f[k];
   }
-  for (PetscInt k = 0; k < g.size(); ++k) {
+  for (PetscInt k = lo; k < hi; ++k) {
     const double u = g.y[k] - g.r[k];
     const PetscInt sl = std::min(ns - 1, std::max<PetscInt>(0, (PetscInt)(u / h)));
     g.y[k] = g.r[k] + base[sl] + (u - sl * h) * f[sl];
   }
   g.H = base[ns];
+}
+
+// -cd_grow_split: the ranks' bands exchanged after a pass (see Split). Deltas of the
+// ghosts go up to their owner, then the owner's first row (positions and heavy-ball
+// displacements) comes back down. pack: the arrays exchanged.
+PetscErrorCode split_exchange_deltas(const Split &sp, Geometry &g, const std::vector<double> &gx0, const std::vector<double> &gy0, std::vector<double> &buf_s,
+                                     std::vector<double> &buf_r)
+{
+  PetscFunctionBeginUser;
+  const int up = sp.rank + 1 < sp.size ? sp.rank + 1 : MPI_PROC_NULL, down = sp.rank > 0 ? sp.rank - 1 : MPI_PROC_NULL;
+  buf_s.resize(2 * (size_t)sp.ghost);
+  for (PetscInt q = 0; q < sp.ghost; ++q) {
+    buf_s[2 * q] = g.x[sp.hi + q] - gx0[q];
+    buf_s[2 * q + 1] = g.y[sp.hi + q] - gy0[q];
+  }
+  const PetscInt nr = down == MPI_PROC_NULL ? 0 : sp.band;
+  buf_r.resize(2 * (size_t)nr);
+  PetscCallMPI(MPI_Sendrecv(buf_s.data(), (int)buf_s.size(), MPI_DOUBLE, up, 71, buf_r.data(), (int)buf_r.size(), MPI_DOUBLE, down, 71, sp.comm, MPI_STATUS_IGNORE));
+  for (PetscInt q = 0; q < nr; ++q) {
+    g.x[sp.lo + q] += buf_r[2 * q];
+    g.y[sp.lo + q] += buf_r[2 * q + 1];
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode split_exchange_band(const Split &sp, Geometry &g, std::vector<double> &vx, std::vector<double> &vy, std::vector<double> &buf_s, std::vector<double> &buf_r)
+{
+  PetscFunctionBeginUser;
+  const int up = sp.rank + 1 < sp.size ? sp.rank + 1 : MPI_PROC_NULL, down = sp.rank > 0 ? sp.rank - 1 : MPI_PROC_NULL;
+  const int w = vx.empty() ? 2 : 4;
+  const PetscInt ns = down == MPI_PROC_NULL ? 0 : sp.band;
+  buf_s.resize((size_t)w * ns);
+  for (PetscInt q = 0; q < ns; ++q) {
+    buf_s[w * q] = g.x[sp.lo + q];
+    buf_s[w * q + 1] = g.y[sp.lo + q];
+    if (w == 4) {
+      buf_s[w * q + 2] = vx[sp.lo + q];
+      buf_s[w * q + 3] = vy[sp.lo + q];
+    }
+  }
+  buf_r.resize((size_t)w * sp.ghost);
+  PetscCallMPI(MPI_Sendrecv(buf_s.data(), (int)buf_s.size(), MPI_DOUBLE, down, 72, buf_r.data(), (int)buf_r.size(), MPI_DOUBLE, up, 72, sp.comm, MPI_STATUS_IGNORE));
+  for (PetscInt q = 0; q < sp.ghost; ++q) {
+    g.x[sp.hi + q] = buf_r[w * q];
+    g.y[sp.hi + q] = buf_r[w * q + 1];
+    if (w == 4) {
+      vx[sp.hi + q] = buf_r[w * q + 2];
+      vy[sp.hi + q] = buf_r[w * q + 3];
+    }
+  }
+  PetscFunctionReturn(0);
+}
+
+// Every rank's own disks gathered into every rank's copy (before a list build).
+PetscErrorCode split_gather(const Split &sp, std::initializer_list<std::vector<double> *> arrays)
+{
+  PetscFunctionBeginUser;
+  for (std::vector<double> *v : arrays) {
+    if (v->empty()) continue;
+    PetscCallMPI(MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, v->data(), sp.cnt.data(), sp.off.data(), MPI_DOUBLE, sp.comm));
+  }
+  PetscFunctionReturn(0);
 }
 
 PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog, GrowStats *st)
@@ -310,8 +425,13 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
   const double t0 = MPI_Wtime();
   const double A = g.area();
   const double H_jam_guess = A / (g.Lx * kPhiJamGuess);
+  Split split;
+  split.comm = PETSC_COMM_WORLD;
+  PetscCallMPI(MPI_Comm_size(split.comm, &split.size));
+  PetscCallMPI(MPI_Comm_rank(split.comm, &split.rank));
+  if (!sp.grow_split) split.size = 1;  // every rank computes the whole geometry
+  Split *spl = split.size > 1 ? &split : nullptr;
   PairList pl;
-  pl.build(g);
   // One controller: the box height follows the mean overlap m of the overlapping pairs
   // towards a target tau, ln H += clamp(k (m - tau), +-rate); tau starts at
   // -cd_grow_overlap (the fast, soft compression through the jamming point) and is
@@ -329,10 +449,14 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
   PassResult res;
   bool done = false;
   const PetscInt ns = std::max<PetscInt>(1, (PetscInt)std::floor(H_jam_guess / 5.0));  // slabs of ~5 d when jammed
-  std::vector<double> ssum(ns), scnt(ns), strain(ns);
+  std::vector<double> ssum(ns), scnt(ns), strain(ns), red(2 * ns + 2), gx0, gy0, bs, br;
   const double beta = sp.grow_momentum;
   std::vector<double> vx(beta > 0 ? g.size() : 0, 0.0), vy(vx.size(), 0.0), xo, yo;
+  pl.build(g, {&vx, &vy}, spl);
   for (pass = 0; pass < sp.grow_passes && !done; ++pass) {
+    const bool on = split.on;
+    // Own disks [lo, hi) and, split, the ghosts [hi, hi + ghost) (moved here, owned above).
+    const PetscInt lo = on ? split.lo : 0, hi = on ? split.hi : g.size(), hg = on ? split.hi + split.ghost : g.size();
     // Heavy-ball step: each disk keeps -cd_grow_momentum of its last pass's displacement
     // (the projection then acts like inelastic collisions), which lets the packing
     // rearrange towards the density of the dynamic compression.
@@ -342,18 +466,35 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
       yo.resize(nd);
       double *x = g.x.data(), *y = g.y.data(), *px = xo.data(), *py = yo.data();
       const double *ux = vx.data(), *uy = vy.data();
-      for (PetscInt q = 0; q < nd; ++q) {
+      for (PetscInt q = lo; q < hg; ++q) {
         px[q] = x[q];
         py[q] = y[q];
         x[q] += beta * ux[q];
         y[q] += beta * uy[q];
       }
     }
-    res = project(g, pl, ssum, scnt);
+    if (on) {
+      gx0.assign(g.x.begin() + hi, g.x.begin() + hg);
+      gy0.assign(g.y.begin() + hi, g.y.begin() + hg);
+    }
+    res = project(g, pl, ssum, scnt, lo, hi);
+    if (on) {
+      PetscCall(split_exchange_deltas(split, g, gx0, gy0, bs, br));
+      std::copy(ssum.begin(), ssum.end(), red.begin());
+      std::copy(scnt.begin(), scnt.end(), red.begin() + ns);
+      red[2 * ns] = res.sum_overlap;
+      red[2 * ns + 1] = (double)res.overlapping;
+      PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, red.data(), (int)red.size(), MPI_DOUBLE, MPI_SUM, split.comm));
+      PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &res.max_overlap, 1, MPI_DOUBLE, MPI_MAX, split.comm));
+      std::copy(red.begin(), red.begin() + ns, ssum.begin());
+      std::copy(red.begin() + ns, red.begin() + 2 * ns, scnt.begin());
+      res.sum_overlap = red[2 * ns];
+      res.overlapping = (PetscInt)red[2 * ns + 1];
+    }
     if (beta > 0) {
       const double *x = g.x.data(), *y = g.y.data(), *px = xo.data(), *py = yo.data();
       double *ux = vx.data(), *uy = vy.data();
-      for (PetscInt q = 0; q < nd; ++q) {
+      for (PetscInt q = lo; q < hi; ++q) {
         ux[q] = x[q] - px[q];
         uy[q] = y[q] - py[q];
       }
@@ -365,7 +506,8 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
       // Far from jamming (few or small overlaps) at the full rate, then proportional.
       strain[k] = ms < 0.25 * tau ? -sp.grow_rate : std::max(-sp.grow_rate, std::min(sp.grow_rate, 0.05 * (ms - tau)));
     }
-    strain_y(g, strain);
+    strain_y(g, strain, lo, hi);
+    if (on) PetscCall(split_exchange_band(split, g, vx, vy, bs, br));
     rate = std::log(g.H / H_before);
     // The pass cap of a level counts from solid fraction 0.8 on (no random packing of these
     // disks jams below it; before, the overlaps are those of collisions).
@@ -382,7 +524,13 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
       window_start = pass;
       lnH_window = std::log(g.H);
     }
-    if (pl.stale(g)) { pl.build(g, {&vx, &vy}); ++rebuilds; }
+    double m2 = pl.max_disp2(g, lo, hi);
+    if (on) PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &m2, 1, MPI_DOUBLE, MPI_MAX, split.comm));
+    if (pl.stale_from(g, m2)) {
+      if (on) PetscCall(split_gather(split, {&g.x, &g.y, &vx, &vy}));
+      pl.build(g, {&vx, &vy}, spl);
+      ++rebuilds;
+    }
     if (prog.due_local()) {
       const double el = prog.elapsed(), phi = A / (g.Lx * g.H);
       const double pps = (pass + 1) / std::max(1e-9, MPI_Wtime() - t0);
@@ -400,14 +548,16 @@ PetscErrorCode grow_geometry(const SceneParams &sp, Geometry &g, Progress &prog,
     }
   }
   (void)H_jam_guess;
-  // Canonical order: cell order of the final positions (the disks' ids).
+  // Canonical order: cell order of the final positions (the disks' ids), the same on
+  // every rank.
+  if (split.on) PetscCall(split_gather(split, {&g.x, &g.y}));
   pl.build(g);
   st->passes = pass;
   st->phi_geometry = A / (g.Lx * g.H);
   st->t_geometry = MPI_Wtime() - t0;
   if (!prog.quiet())
-    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  packing geometry: done, %" PetscInt_FMT " passes (%" PetscInt_FMT " list builds), phi %.4f, max overlap %.2e, %s\n", pass,
-                          rebuilds, st->phi_geometry, res.max_overlap, fmt_time(st->t_geometry).c_str()));
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  packing geometry: done, %" PetscInt_FMT " passes (%" PetscInt_FMT " list builds%s), phi %.4f, max overlap %.2e, %s\n", pass,
+                          rebuilds, spl ? ", split over the ranks" : "", st->phi_geometry, res.max_overlap, fmt_time(st->t_geometry).c_str()));
   PetscCheck(done, PETSC_COMM_WORLD, PETSC_ERR_NOT_CONVERGED,
              "packing geometry: %" PetscInt_FMT " passes (-cd_grow_passes) without settling at the mean overlap -cd_grow_final_overlap %g (largest now %g)", sp.grow_passes,
              eps2, res.max_overlap);
@@ -882,6 +1032,7 @@ PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp)
   PetscCall(NscdOptionsInt("-cd_grow_first_passes", "grow: passes at the first overlap target once the solid fraction exceeds 0.8 (the heavy-ball packing creeps denser there; with -cd_grow_settle > 0 it ends earlier once the box height settles)", "SceneBuild", sp->grow_first_passes, &sp->grow_first_passes, &set));
   PetscCall(NscdOptionsReal("-cd_grow_settle", "grow: if > 0, the first overlap target also ends when ln H moved by less than this times the target over 100 passes (0: it always lasts -cd_grow_first_passes, denser)", "SceneBuild", sp->grow_settle, &sp->grow_settle, &set));
   PetscCall(NscdOptionsReal("-cd_grow_skin", "grow: neighbour-list skin of the geometry (diameters; larger: more pairs per pass, fewer list builds)", "SceneBuild", sp->grow_skin, &sp->grow_skin, &set));
+  PetscCall(PetscOptionsBool("-cd_grow_split", "grow: split the geometry's passes over the ranks by bands of cell rows (block Jacobi on the rows between bands, so the packing depends on the number of ranks; 0: every rank computes the whole geometry, the same packing on any number of ranks)", "SceneBuild", sp->grow_split, &sp->grow_split, &set));
   PetscCall(PetscOptionsBool("-cd_grow_open", "grow (experimental): open the geometry's overlaps before the CD relaxation by scaling every radius by 1 - (largest relative overlap)", "SceneBuild", sp->grow_open, &sp->grow_open, &set));
   {
     char cache[PETSC_MAX_PATH_LEN];
@@ -938,7 +1089,7 @@ PetscErrorCode BuildGrownPacking(const SceneParams &sp, Scene *s, GrowStats *sta
   PetscCall(random_placement(sp, Lx, &g));
   if (sp.prep_steps > 0) {
     if (!prog.quiet())
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "packing (grow): %" PetscInt_FMT " disks, Lx %g; phase 1 geometry (every rank), phase 2 CD relaxation\n", sp.n, Lx));
+      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "packing (grow): %" PetscInt_FMT " disks, Lx %g; phase 1 geometry%s, phase 2 CD relaxation\n", sp.n, Lx, sp.grow_split ? " (split over the ranks)" : " (every rank)"));
     bool cached = false;
     if (!sp.grow_cache.empty()) PetscCall(read_geometry_cache(sp, Lx, &g, &cached));
     if (cached) {

@@ -41,6 +41,36 @@ grep -q "read from" "$T/cache2.log" || { echo "FAIL: -cd_grow_cache not read bac
 d1=$(grep "packing (grow): done" "$T/cache1.log" | sed 's/.*phi/phi/'); d2=$(grep "packing (grow): done" "$T/cache2.log" | sed 's/.*phi/phi/')
 [ -n "$d1" ] && [ "$d1" = "$d2" ] && echo "ok: -cd_grow_cache reproduces the packing ($d1)" || { echo "FAIL: cached geometry differs: '$d1' vs '$d2'"; fail=1; }
 expect_fail "was not written for 400 disks" -cd_scene packing -cd_n 400 -cd_lx 20 -cd_packing_prep grow -cd_grow_cache "$T/geo.bin"
+# -cd_grow_split (default): the geometry's passes split over the ranks by bands of cell
+# rows. A tall packing (2000 disks, Lx 10, ~200 high) built on 2 and 3 ranks is still a CD
+# equilibrium: the stored impulses converge at once when reloaded (on 1 rank), both walls
+# carry the load; -cd_grow_split 0 computes the same geometry on 2 ranks as on 1.
+geo_line() { grep "packing geometry: done" "$1" | sed 's/, split over the ranks//; s/, [0-9.]* \(s\|min\)$//'; }
+"$SIM" -cd_scene packing -cd_n 2000 -cd_lx 10 -cd_packing_prep grow -cd_steps 0 -cd_progress_interval 1000 > "$T/split1.log" 2>&1 || { echo "FAIL: tall packing on 1 rank"; fail=1; }
+mpiexec -n 2 --oversubscribe "$SIM" -cd_scene packing -cd_n 2000 -cd_lx 10 -cd_packing_prep grow -cd_steps 0 -cd_progress_interval 1000 -cd_grow_split 0 > "$T/nosplit2.log" 2>&1 \
+  || { echo "FAIL: -cd_grow_split 0 on 2 ranks"; fail=1; }
+g1=$(geo_line "$T/split1.log"); g2=$(geo_line "$T/nosplit2.log")
+[ -n "$g1" ] && [ "$g1" = "$g2" ] && echo "ok: -cd_grow_split 0 on 2 ranks: the 1-rank geometry ($g1)" || { echo "FAIL: -cd_grow_split 0: '$g2' vs 1 rank '$g1'"; fail=1; }
+for np in 2 3; do
+  mpiexec -n $np --oversubscribe "$SIM" -cd_scene packing -cd_n 2000 -cd_lx 10 -cd_packing_prep grow -cd_steps 0 -cd_progress_interval 1000 -cd_packing_save "$T/split$np" > "$T/split$np.log" 2>&1 \
+    || { echo "FAIL: split geometry on $np ranks"; tail -5 "$T/split$np.log"; fail=1; }
+  grep -q "split over the ranks)" "$T/split$np.log" || { echo "FAIL: the geometry was not split on $np ranks"; fail=1; }
+  gs=$(geo_line "$T/split$np.log")
+  [ "$gs" != "$g1" ] && echo "ok: split on $np ranks: a geometry of its own ($gs)" || { echo "FAIL: split on $np ranks gave the 1-rank geometry"; fail=1; }
+  "$SIM" -cd_load "$T/split$np.h5" -cd_steps 1 -cd_summary "$T/split$np.json" -cd_csv "$T/split$np.csv" -cd_measure all > "$T/split${np}_reuse.log" 2>&1 \
+    || { echo "FAIL: -cd_load of the $np-rank packing"; fail=1; }
+  /usr/bin/python3 - "$T/split$np.json" "$T/split$np.log" <<'PY' || fail=1
+import json, re, sys
+d = json.load(open(sys.argv[1]))
+line = [l for l in open(sys.argv[2]) if l.startswith("packing (grow): done")][0]
+err, ov, bw = (float(re.search(k + r" ([-0-9.e+]+)", line).group(1)) for k in ("error", "overlap", "bottom wall"))
+ok = d["particles"] == 2000 and d["status_last"] == "converged" and d["sweeps_last"] <= 100 and d["max_penetration"] <= 1e-3 \
+     and err <= 1e-4 and ov <= 1e-3 and abs(bw - 1) <= 0.02
+print(("ok" if ok else "FAIL") + ": %s: error %.2e overlap %.2e bottom wall %.4f P Lx; reloaded: first step %s in %d sweeps, overlap %.2e"
+      % (sys.argv[2].split("/")[-1], err, ov, bw, d["status_last"], d["sweeps_last"], d["max_penetration"]))
+sys.exit(0 if ok else 1)
+PY
+done
 # Quiet: no progress lines.
 "$SIM" -cd_preset fig97_small -cd_steps 0 -cd_quiet > "$T/quiet.log" 2>&1 || { echo "FAIL: quiet build"; fail=1; }
 grep -q "packing geometry\|packing relaxation" "$T/quiet.log" && { echo "FAIL: progress lines with -cd_quiet"; fail=1; } || echo "ok: -cd_quiet prints no progress"

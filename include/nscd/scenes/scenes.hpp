@@ -75,6 +75,7 @@ struct SceneParams {
   PetscInt grow_first_passes = 8000; // passes at the first overlap target from phi 0.8 on (grow)
   double grow_settle = 0;         // settling test of the first overlap target (grow)
   double grow_skin = 0.3;         // neighbour-list skin of the geometry (grow)
+  PetscBool grow_split = PETSC_TRUE;         // the geometry's passes split over the ranks by bands of rows (grow)
   PetscBool grow_open = PETSC_FALSE;          // scale the radii to open the geometry's overlaps (grow)
   std::string grow_cache;         // file of the geometry's result (grow; read if present)
   std::string packing_save;       // write the prepared packing to this .h5 (grow)
