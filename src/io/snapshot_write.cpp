@@ -126,46 +126,50 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
     write_ds(pg, "vertex", H5T_NATIVE_INT32, vertex.data(), n);
   }
 
-  // contacts, by key
+  // contacts, by key: one dataset at a time through one buffer (a snapshot of 10^6 disks
+  // has ~2.2 10^6 contacts: all the datasets at once were ~360 MB on rank 0)
   std::vector<double> wall_force(2 * nw, 0.0);
   {
     const std::vector<size_t> o = sorted_order(m, [&](size_t a, size_t b) { return ckey[a] < ckey[b]; });
     const double inv_dt = s.dt > 0 ? 1.0 / s.dt : 0.0;
-    std::vector<std::uint64_t> key(m);
-    std::vector<std::int32_t> wall(m), conn(2 * m);
-    std::vector<double> pts(6 * m), nrm(3 * m), rn(m), rt(m), fn(m), f(3 * m), gap(m), tr(m);
-    for (size_t k = 0; k < m; ++k) {
-      const double *q = &crec[o[k] * C_N];
-      key[k] = ckey[o[k]];
-      wall[k] = (std::int32_t)q[C_WALL];
-      conn[2 * k] = (std::int32_t)(2 * k);
-      conn[2 * k + 1] = (std::int32_t)(2 * k + 1);
-      pts[6 * k] = q[C_AX]; pts[6 * k + 1] = q[C_AY]; pts[6 * k + 2] = 0;
-      pts[6 * k + 3] = q[C_BX]; pts[6 * k + 4] = q[C_BY]; pts[6 * k + 5] = 0;
-      const double nx = q[C_NX], ny = q[C_NY];
-      nrm[3 * k] = nx; nrm[3 * k + 1] = ny; nrm[3 * k + 2] = 0;
-      rn[k] = q[C_RN]; rt[k] = q[C_RT];
-      fn[k] = rn[k] * inv_dt;
-      const double fx = (rn[k] * nx - rt[k] * ny) * inv_dt, fy = (rn[k] * ny + rt[k] * nx) * inv_dt;
-      f[3 * k] = fx; f[3 * k + 1] = fy; f[3 * k + 2] = 0;
-      gap[k] = q[C_GAP]; tr[k] = q[C_TR];
-      if (wall[k] >= 0 && (size_t)wall[k] < nw) {
-        wall_force[2 * wall[k]] += fx;
-        wall_force[2 * wall[k] + 1] += fy;
-      }
-    }
     Hid cg = make_group(g, "contacts");
-    write_ds(cg, "key", H5T_NATIVE_UINT64, key.data(), m);
-    write_ds(cg, "wall", H5T_NATIVE_INT32, wall.data(), m);
-    write_ds(cg, "points", pts, 3);
-    write_ds(cg, "connectivity", H5T_NATIVE_INT32, conn.data(), m, 2);
-    write_ds(cg, "normal", nrm, 3);
-    write_ds(cg, "rn", rn);
-    write_ds(cg, "rt", rt);
-    write_ds(cg, "fn", fn);
-    write_ds(cg, "force", f, 3);
-    write_ds(cg, "gap", gap);
-    write_ds(cg, "tr", tr);
+    {
+      std::vector<std::uint64_t> key(m);
+      for (size_t k = 0; k < m; ++k) key[k] = ckey[o[k]];
+      write_ds(cg, "key", H5T_NATIVE_UINT64, key.data(), m);
+    }
+    {
+      std::vector<std::int32_t> iv(2 * m);
+      for (size_t k = 0; k < m; ++k) iv[k] = (std::int32_t)crec[o[k] * C_N + C_WALL];
+      write_ds(cg, "wall", H5T_NATIVE_INT32, iv.data(), m);
+      for (size_t k = 0; k < 2 * m; ++k) iv[k] = (std::int32_t)k;
+      write_ds(cg, "connectivity", H5T_NATIVE_INT32, iv.data(), m, 2);
+    }
+    std::vector<double> buf;
+    // A dataset of `per` values from each sorted record, `cols` columns (0: a vector).
+    auto put = [&](const char *name, int per, hsize_t cols, auto &&fill) {
+      buf.assign((size_t)per * m, 0.0);
+      for (size_t k = 0; k < m; ++k) fill(&crec[o[k] * C_N], &buf[(size_t)per * k]);
+      write_ds(cg, name, buf, cols);
+    };
+    // two 3-vectors per contact (the segment's ends): 2 m x 3
+    put("points", 6, 3, [](const double *q, double *v) { v[0] = q[C_AX]; v[1] = q[C_AY]; v[3] = q[C_BX]; v[4] = q[C_BY]; });
+    put("normal", 3, 3, [](const double *q, double *v) { v[0] = q[C_NX]; v[1] = q[C_NY]; });
+    put("rn", 1, 0, [](const double *q, double *v) { v[0] = q[C_RN]; });
+    put("rt", 1, 0, [](const double *q, double *v) { v[0] = q[C_RT]; });
+    put("fn", 1, 0, [&](const double *q, double *v) { v[0] = q[C_RN] * inv_dt; });
+    put("force", 3, 3, [&](const double *q, double *v) {
+      const double nx = q[C_NX], ny = q[C_NY], rn = q[C_RN], rt = q[C_RT];
+      v[0] = (rn * nx - rt * ny) * inv_dt;
+      v[1] = (rn * ny + rt * nx) * inv_dt;
+      const int w = (int)q[C_WALL];
+      if (w >= 0 && (size_t)w < nw) {
+        wall_force[2 * w] += v[0];
+        wall_force[2 * w + 1] += v[1];
+      }
+    });
+    put("gap", 1, 0, [](const double *q, double *v) { v[0] = q[C_GAP]; });
+    put("tr", 1, 0, [](const double *q, double *v) { v[0] = q[C_TR]; });
   }
 
   // walls
