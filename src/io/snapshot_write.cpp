@@ -298,6 +298,10 @@ PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm
   PetscCall(gatherv(prec, MPI_DOUBLE, comm, rank_, &pall));
   PetscCall(gatherv(crec, MPI_DOUBLE, comm, rank_, &call));
   PetscCall(gatherv(ckey, MPI_UINT64_T, comm, rank_, &kall));
+  // The local records are in the gathered ones now (rank 0 holds both otherwise).
+  std::vector<double>().swap(prec);
+  std::vector<double>().swap(crec);
+  std::vector<std::uint64_t>().swap(ckey);
   // The restart state of every rank (snapshot_restart.cpp).
   RestartGathered rg;
   if (rs) PetscCall(gather_restart(*rs, p.n_native, pall, comm, rank_, &rg));
