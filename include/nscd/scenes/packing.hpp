@@ -2,7 +2,7 @@
 // the thesis's benchmark geometries of 9.5.1 as named presets.
 //
 // Preparation "grow" (BuildGrownPacking), two phases:
-//  1. Geometry (every rank computes the same, O(n) per pass): random sequential addition
+//  1. Geometry (O(n) per pass, split over the ranks: below): random sequential addition
 //     of the n disks (diameters uniform in [dmin, 1]) at solid fraction 0.3 between a
 //     bottom wall y = 0 and a top wall, periodic in x. Then passes of: a heavy-ball step
 //     (each disk keeps -cd_grow_momentum of its last displacement), one Gauss-Seidel
@@ -19,9 +19,15 @@
 //     just jammed, every contact of its network closed by a tiny overlap. Frictionless,
 //     like the thesis's preparation (5.2). Verlet list with a skin of -cd_grow_skin
 //     (0.3 d: rebuilt every ~100 passes once dense), the disks renumbered in cell order at
-//     each build together with their heavy-ball displacements. Every rank computes the
-//     same passes without communication (its progress lines on its own clock);
-//     -cd_grow_cache FILE stores the result (or reads it back) to repeat phase 2 alone.
+//     each build together with their heavy-ball displacements. -cd_grow_split (default
+//     on): between two builds each rank owns a band of whole cell rows (a contiguous
+//     index range of ~n / size disks), projects the pairs starting in it and moves its
+//     own disks; the next rank's first row (reached by the band's top pairs) gets the
+//     displacements added by its owner and is copied back after every pass (block Jacobi
+//     on that row), one reduction per pass sums the slab statistics, and every disk is
+//     gathered at each build. -cd_grow_split 0: every rank computes the same passes
+//     without communication, so the geometry does not depend on the number of ranks
+//     (progress lines on rank 0's own clock either way); -cd_grow_cache FILE stores the result (or reads it back) to repeat phase 2 alone.
 //  2. CD relaxation on the distributed engine (PETSC_COMM_WORLD, ORB without time-based
 //     load balancing), mu_P and mu_W of the scene, the top wall free under P Lx:
 //     quasi-static steps (velocities set to zero after each) warm-started from the
