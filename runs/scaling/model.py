@@ -194,15 +194,60 @@ def net_for(name, n, shm):
     return q["alpha"], q["beta"], q["alpha_red"]
 
 
-def t_force(n, sweeps, doms, tu, net, shm):
+class SfCost:
+    """The cost of one PetscSF broadcast between 2 ranks against its bytes, both ranks
+    sending at once (runs/scaling/sfpingpong.c, sfpingpong.csv: the median over its
+    repetitions per size, log-log interpolation, the smallest size below it): what one of
+    the solver's messages costs with PetscSF's packing, unpacking and bookkeeping, where
+    pingpong.c's alpha and beta are bare MPI."""
+
+    def __init__(self):
+        by = {}
+        for r in read("sfpingpong.csv"):
+            by.setdefault(int(r["bytes"]), []).append(float(r["seconds"]))
+        self.pts = sorted((b, st.median(v)) for b, v in by.items())
+
+    def __bool__(self):
+        return len(self.pts) >= 2
+
+    def __call__(self, nbytes):
+        pts = self.pts
+        if nbytes <= pts[0][0]:
+            return pts[0][1]
+        for (b0, t0), (b1, t1) in zip(pts, pts[1:]):
+            if nbytes <= b1:
+                f = math.log(nbytes / b0) / math.log(b1 / b0)
+                return math.exp(math.log(t0) + f * (math.log(t1) - math.log(t0)))
+        (b0, t0), (b1, t1) = pts[-2], pts[-1]
+        return t1 + (nbytes - b1) * (t1 - t0) / (b1 - b0)
+
+
+def sf_messages(dm, sf):
+    """Per sweep, a domain's two PetscSF broadcasts per neighbour (contacts: 16 bytes per
+    foreign row; ghosts: 24 per ghost), each priced by the measured SfCost."""
+    nb = max(1, int(dm.get("neighbors", 1) or 1))
+    if not dm.get("messages_per_sweep"):
+        return 0.0
+    fb = 16.0 * float(dm.get("foreign", 0)) / nb
+    gb = 24.0 * float(dm.get("ghosts", 0)) / nb
+    if fb + gb <= 0:
+        fb = gb = float(dm.get("bytes_per_sweep", 0)) / (2 * nb)
+    return nb * (sf(fb) + sf(gb))
+
+
+def t_force(n, sweeps, doms, tu, net, shm, sf=None):
     """The model's force-calculation time and its parts (compute, messages, reductions)
-    for the slowest domain."""
+    for the slowest domain. sf: price the messages by the measured PetscSF broadcast
+    (SfCost) instead of alpha x messages + bytes / beta."""
     alpha, beta, ared = net_for(net, n, shm)
     best = None
     grows = sum(dm["rows"] for dm in doms)
     for dm in doms:
         comp = sweeps * dm["rows"] * tu(dm["rows"], grows)
-        msg = sweeps * (alpha * dm["messages_per_sweep"] + dm["bytes_per_sweep"] / beta)
+        if sf:
+            msg = sweeps * sf_messages(dm, sf)
+        else:
+            msg = sweeps * (alpha * dm["messages_per_sweep"] + dm["bytes_per_sweep"] / beta)
         if best is None or comp + msg > best[0] + best[1]:
             best = (comp, msg)
     red_per = max(dm.get("reductions_per_sweep", REDUCTIONS_PER_SWEEP) for dm in doms) if n > 1 else 0
@@ -292,6 +337,7 @@ def main():
     shm = shm_params()
     NETWORKS["shm"].update(shm)
     tu = TUpdate()
+    sf = SfCost()
     with open(P("model_params.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["set", "label", "alpha_s", "beta_B_per_s", "alpha_red_s", "source"])
@@ -300,6 +346,9 @@ def main():
         for kern, pts in tu.pts.items():
             w.writerow(["t_update_" + kern, "ns per contact update vs contacts (nscd-bench -cd_bench_track -cd_nlgs_kernel %s; minimum over repetitions, lower envelope)" % kern, "", "", "",
                         " ".join("%d:%.2f" % (c, n) for c, n in pts)])
+        if sf:
+            w.writerow(["shm_sf", "one PetscSF broadcast between 2 ranks vs bytes (both ranks at once; runs/scaling/sfpingpong.c)", "", "", "",
+                        " ".join("%d:%.3e" % (b, t) for b, t in sf.pts)])
 
     # ---- validation on the real 1- and 2-rank runs (force calculation of Fig. 9.7)
     out = os.path.join(HERE, "out")
@@ -315,10 +364,12 @@ def main():
         # the same with the synchronisation cost measured beside this repetition
         run = shm_run(r["system"], r["rep"], comp / max(1, S), shm) if n > 1 else None
         Tr = t_force(n, S, doms, tu, run, shm)[0] if run else T
+        Ts = t_force(n, S, doms, tu, "shm", shm, sf)[0] if sf else T
         val.append({"kind": "force", "system": r["system"], "rep": r["rep"], "ranks": n, "partition": r["partition"], "load1": r["load1"],
                     "competitors": r.get("competitors", ""),
                     "sweeps": S, "measured_s": "%.6f" % meas, "predicted_s": "%.6f" % T, "rel_error": "%.4f" % (T / meas - 1),
                     "predicted_run_s": "%.6f" % Tr, "rel_error_run": "%.4f" % (Tr / meas - 1),
+                    "predicted_sf_s": "%.6f" % Ts, "rel_error_sf": "%.4f" % (Ts / meas - 1),
                     "lockstep_s": "%.3e" % run["lockstep_s"] if run else "",
                     "pred_compute_s": "%.6f" % comp, "pred_messages_s": "%.6f" % msg, "pred_reductions_s": "%.6f" % red,
                     "measured_sweeps_max_s": r["time_sweeps_max"]})
@@ -342,16 +393,19 @@ def main():
         meas_step = float(r["time_total"]) - float(r["time_measure"])
         run = shm_run("overall", r["rep"], comp / max(1, S), shm) if n > 1 else None
         Tfr = t_force(n, S, doms, tu, run, shm)[0] if run else Tf
+        Tfs = t_force(n, S, doms, tu, "shm", shm, sf)[0] if sf else Tf
         val.append({"kind": "step", "system": "medium piston", "rep": r["rep"], "ranks": n, "partition": r["partition"], "load1": r["load1"],
                     "competitors": r.get("competitors", ""),
                     "sweeps": S, "measured_s": "%.6f" % meas_step, "predicted_s": "%.6f" % (Tf + stages), "rel_error": "%.4f" % ((Tf + stages) / meas_step - 1),
                     "predicted_run_s": "%.6f" % (Tfr + stages), "rel_error_run": "%.4f" % ((Tfr + stages) / meas_step - 1),
+                    "predicted_sf_s": "%.6f" % (Tfs + stages), "rel_error_sf": "%.4f" % ((Tfs + stages) / meas_step - 1),
                     "lockstep_s": "%.3e" % run["lockstep_s"] if run else "",
                     "pred_compute_s": "%.6f" % comp, "pred_messages_s": "%.6f" % msg, "pred_reductions_s": "%.6f" % red, "measured_sweeps_max_s": ""})
         val.append({"kind": "step_force", "system": "medium piston", "rep": r["rep"], "ranks": n, "partition": r["partition"], "load1": r["load1"],
                     "competitors": r.get("competitors", ""),
                     "sweeps": S, "measured_s": r["time_solve"], "predicted_s": "%.6f" % Tf, "rel_error": "%.4f" % (Tf / float(r["time_solve"]) - 1),
                     "predicted_run_s": "%.6f" % Tfr, "rel_error_run": "%.4f" % (Tfr / float(r["time_solve"]) - 1),
+                    "predicted_sf_s": "%.6f" % Tfs, "rel_error_sf": "%.4f" % (Tfs / float(r["time_solve"]) - 1),
                     "lockstep_s": "%.3e" % run["lockstep_s"] if run else "",
                     "pred_compute_s": "%.6f" % comp, "pred_messages_s": "%.6f" % msg, "pred_reductions_s": "%.6f" % red, "measured_sweeps_max_s": ""})
     if val:
@@ -366,15 +420,18 @@ def main():
             sel = [v for v in val if (v["kind"], v["system"], v["ranks"], v["partition"]) == k]
             e = [float(v["rel_error"]) for v in sel]
             e2 = [float(v["rel_error_run"]) for v in sel]
+            e3 = [float(v["rel_error_sf"]) for v in sel]
             m = [float(v["measured_s"]) for v in sel]
             pmin = float(sel[m.index(min(m))]["predicted_s"])
             summ.append({"kind": k[0], "system": k[1], "ranks": k[2], "partition": k[3], "runs": len(e),
                          "measured_median_s": "%.5f" % st.median(m), "measured_min_s": "%.5f" % min(m),
                          "predicted_pingpong_s": "%.5f" % pmin,
                          "err_pingpong_vs_median": "%.4f" % st.median(e), "err_pingpong_vs_min": "%.4f" % (pmin / min(m) - 1),
-                         "err_lockstep_median": "%.4f" % st.median(e2), "err_lockstep_min": "%.4f" % min(e2, key=abs), "err_lockstep_max": "%.4f" % max(e2, key=abs)})
-            print("  %-10s %-14s N=%s %-6s: ping-pong alpha %+.1f%% of the median (%+.1f%% of the fastest run); lockstep of each run: median %+.1f%% (%+.1f%% .. %+.1f%%); %d runs" % (
-                k[0], k[1], k[2], k[3], 100 * st.median(e), 100 * (pmin / min(m) - 1), 100 * st.median(e2), 100 * min(e2), 100 * max(e2), len(e)))
+                         "err_lockstep_median": "%.4f" % st.median(e2), "err_lockstep_min": "%.4f" % min(e2, key=abs), "err_lockstep_max": "%.4f" % max(e2, key=abs),
+                         "predicted_sf_s": "%.5f" % float(sel[m.index(min(m))]["predicted_sf_s"]),
+                         "err_sf_vs_median": "%.4f" % st.median(e3), "err_sf_vs_min": "%.4f" % (float(sel[m.index(min(m))]["predicted_sf_s"]) / min(m) - 1)})
+            print("  %-10s %-14s N=%s %-6s: ping-pong alpha %+.1f%% of the median (%+.1f%% of the fastest run); lockstep of each run: median %+.1f%% (%+.1f%% .. %+.1f%%); PetscSF-priced messages %+.1f%% of the median; %d runs" % (
+                k[0], k[1], k[2], k[3], 100 * st.median(e), 100 * (pmin / min(m) - 1), 100 * st.median(e2), 100 * min(e2), 100 * max(e2), 100 * st.median(e3), len(e)))
         with open(P("model_validation_summary.csv"), "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(summ[0].keys()))
             w.writeheader()

@@ -6,6 +6,8 @@
 #                   ranks), contacts, boundary, ghosts, foreign, bytes per sweep, load average
 #   overall.csv     the overall case (medium piston, load balancing on): whole-step times
 #   pingpong.csv    MPI ping-pong / allreduce on this machine (alpha, beta), REPS batches
+#   sfpingpong.csv  one PetscSF broadcast between the 2 ranks vs bytes (the model's
+#                   PetscSF-priced messages)
 #   lockstep.csv    pingpong.c's lockstep pattern (one sweep's exchange and reductions
 #                   after a given work) before every repetition: the per-sweep cost of
 #                   synchronisation on the machine as loaded during the runs
@@ -61,6 +63,13 @@ if has pingpong; then
   for r in $(seq 1 "$REPS"); do
     l=$(load1)
     mpiexec -n 2 --bind-to core "$OUT/pingpong" 1000 | tail -n +2 | sed "s/^/$r,$l,/" >> pingpong.csv
+  done
+  # The same through PetscSF (the solver's exchanges: packing, unpacking, both ranks at once)
+  mpicc -O2 -o "$OUT/sfpingpong" sfpingpong.c $(pkg-config --cflags --libs PETSc)
+  echo "rep,load1,kind,records,bytes,reps,seconds" > sfpingpong.csv
+  for r in $(seq 1 "$REPS"); do
+    l=$(load1)
+    mpiexec -n 2 --bind-to core "$OUT/sfpingpong" 2000 | tail -n +2 | sed "s/^/$r,$l,/" >> sfpingpong.csv
   done
 fi
 
