@@ -51,17 +51,24 @@ void check(herr_t e, const std::string &what)
   if (e < 0) throw std::runtime_error(h5_fail(what));
 }
 
+PendingWrites *g_pending = nullptr;
+
 Hid make_group(hid_t parent, const std::string &name)
 {
+  if (g_pending && g_pending->fill) return Hid(H5Gopen2(parent, name.c_str(), H5P_DEFAULT), "open group " + name);
   return Hid(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
              "create group " + name);
 }
 
-PendingWrites *g_pending = nullptr;
-
 // A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
 void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n, hsize_t cols)
 {
+  if (g_pending && g_pending->fill) {  // the second pass: the dataset exists, allocated
+    if (!(n > 0 && data)) return;
+    Hid ds(H5Dopen2(g, name, H5P_DEFAULT), std::string("open dataset ") + name);
+    check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
+    return;
+  }
   hsize_t dims[2] = {n, cols};
   Hid space(H5Screate_simple(cols ? 2 : 1, dims, nullptr), "create dataspace");
   Hid dcpl(H5Pcreate(H5P_DATASET_CREATE), "create a dataset property list");
@@ -72,16 +79,7 @@ void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n
   Hid ds(H5Dcreate2(g, name, type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT),
          std::string("create dataset ") + name);
   if (!(n > 0 && data)) return;
-  if (g_pending) {
-    PendingWrites::W w;
-    w.type = Hid(H5Tcopy(type), "copy a datatype");
-    const size_t bytes = (size_t)n * (size_t)(cols ? cols : 1) * H5Tget_size(type);
-    w.bytes.assign((const char *)data, (const char *)data + bytes);
-    w.name = name;
-    w.ds = std::move(ds);
-    g_pending->w.push_back(std::move(w));
-    return;
-  }
+  if (g_pending) return;  // the first pass: the data comes in the second
   check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
 }
 void write_ds(hid_t g, const char *name, const std::vector<double> &v, hsize_t cols)
@@ -91,6 +89,7 @@ void write_ds(hid_t g, const char *name, const std::vector<double> &v, hsize_t c
 
 void write_attr(hid_t obj, const char *name, hid_t type, const void *data, hsize_t n)
 {
+  if (g_pending && g_pending->fill) return;  // written in the first pass
   Hid space(n == 1 ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &n, nullptr), "create dataspace");
   Hid a(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT),
         std::string("create attribute ") + name);
@@ -103,6 +102,7 @@ void write_attr_i(hid_t obj, const char *name, std::int64_t v)
 }
 void write_attr(hid_t obj, const char *name, const std::string &s)
 {
+  if (g_pending && g_pending->fill) return;
   Hid t(H5Tcopy(H5T_C_S1), "copy string type");
   check(H5Tset_size(t, std::max<size_t>(1, s.size())), "set string size");
   check(H5Tset_strpad(t, H5T_STR_NULLPAD), "set string padding");

@@ -86,15 +86,13 @@ struct Hid {
 void check(herr_t e, const std::string &what);
 Hid make_group(hid_t parent, const std::string &name);
 
-// Writes of dataset contents put off until the file has room for them (append_group): the
-// datasets are created with their space allocated at once, the data waits here.
+// Writes of dataset contents put off until the file has room for them (append_group), in
+// two passes over the same writer code: the first (fill false) creates the groups,
+// attributes and datasets with their space allocated at once and no data; the second
+// (fill true) opens them and writes the data, one dataset at a time (no copy of the whole
+// snapshot is held: at 10^6 disks that copy was ~0.5 GB on rank 0).
 struct PendingWrites {
-  struct W {
-    Hid ds, type;
-    std::string name;
-    std::vector<char> bytes;
-  };
-  std::vector<W> w;
+  bool fill = false;
 };
 extern PendingWrites *g_pending;  // rank 0, set while append_group builds a snapshot
 

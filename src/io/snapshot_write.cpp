@@ -347,6 +347,7 @@ std::string SnapshotWriter::append_group(const std::string &gname, const Scene &
   try {
     Hid file = open_file(h5_path_, H5F_ACC_RDWR);
     try {
+      pend.fill = false;
       g_pending = &pend;
       write_group(file, gname, s, pall, call, kall, rg);
       g_pending = nullptr;
@@ -361,13 +362,13 @@ std::string SnapshotWriter::append_group(const std::string &gname, const Scene &
       if (r != 0)
         throw std::runtime_error("cannot extend " + h5_path_ + " to " + std::to_string((long long)want) +
                                  " bytes for " + which + ": " + std::strerror(r));
-      for (PendingWrites::W &w : pend.w)
-        check(H5Dwrite(w.ds, w.type, H5S_ALL, H5S_ALL, H5P_DEFAULT, w.bytes.data()), "write " + w.name);
-      pend.w.clear();
+      pend.fill = true;
+      g_pending = &pend;
+      write_group(file, gname, s, pall, call, kall, rg);
+      g_pending = nullptr;
     } catch (const std::exception &ex) {
       g_pending = nullptr;
       err = ex.what();
-      pend.w.clear();
       H5Ldelete(file, gname.c_str(), H5P_DEFAULT);  // the half-built group goes
     }
     fid = file.id;
