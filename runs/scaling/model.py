@@ -471,6 +471,18 @@ def main():
         m = re.match(r"vr_(\w+?)_(\w+)_(\d+)\.json", os.path.basename(j))
         if m and "virtual_ranks" in d:
             vr[(m.group(1), m.group(2), int(m.group(3)))] = d
+    # Virtual-rank points kept only as rows of virtual_sweeps.csv (virtual_sweeps.py; the
+    # large system's): the largest domain's rows, messages and bytes, each the maximum over
+    # the domains (so at most slightly pessimistic), nlgs with boundary omega 0.5.
+    vr_csv = {}
+    for r in read("virtual_sweeps.csv"):
+        if r["solver"] != "nlgs" or r.get("boundary_omega", "0.5") not in ("0.5", "") or r["system"] not in SYSTEMS or not r["sweeps"]:
+            continue
+        n = int(r["N"])
+        dom = {"rows": float(r["max_rows"]), "messages_per_sweep": float(r["max_messages_per_sweep"] or 0),
+               "bytes_per_sweep": float(r["max_bytes_per_sweep"] or 0), "neighbors": float(r["max_messages_per_sweep"] or 0) / 2,
+               "reductions_per_sweep": float(r["reductions_per_sweep"] or REDUCTIONS_PER_SWEEP)}
+        vr_csv[(r["system"], r["partition"], n)] = (int(r["sweeps"]), [dom], float(r["boundary_fraction"] or 0))
     Ns = [1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024]
     strong = []
     seq_sweeps = {}  # the real 1-rank sweep count of each system (the base of S(N) / S(1))
@@ -484,6 +496,8 @@ def main():
         S1 = 1000  # cancels in S(N) / S(1): the efficiency does not depend on it
         for part in ("orb", "metis"):
             have_vr = any(k[0] == s and k[1] == part for k in vr)
+            use_csv = not have_vr and any(k[0] == s and k[1] == part and k[2] > 1 for k in vr_csv)
+            have_vr = have_vr or use_csv
             if part == "metis" and not have_vr:
                 continue  # the geometric stand-in is an ORB
             for net in NETWORKS:
@@ -495,6 +509,13 @@ def main():
                         sf = S / base
                         p = float(vr[(s, part, n)]["virtual_ranks"].get("boundary_fraction", float("nan")))
                         Sn = S1 * sf
+                    elif use_csv and (s, part, n) in vr_csv:
+                        S, doms, p = vr_csv[(s, part, n)]
+                        base = vr_csv.get((s, part, 1)) or vr_csv.get((s, "orb", 1))
+                        sf = S / (base[0] if base else (seq_sweeps.get(s) or S))
+                        src, Sn = "virtual_ranks_csv", S1 * sf
+                        if n == 1:
+                            doms = [{"rows": C, "messages_per_sweep": 0, "bytes_per_sweep": 0}]
                     elif have_vr:
                         continue  # beyond the virtual-rank runs (e.g. small above 64)
                     else:

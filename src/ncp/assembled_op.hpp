@@ -68,6 +68,14 @@ struct LocalOp {
   std::vector<double> val;
   std::vector<double> q, mu;
   VecScatter sc = nullptr;    // owned (layout of q) -> ghost columns
+  // The same off-diagonal entries as block rows (block CSR): contact c's blocks are
+  // [bptr[c], bptr[c + 1]), block k a dense d x d (row-major, zeros where W has none) at
+  // bval[k d^2] acting on x[boff[k] .. boff[k] + d), in the order of the scalar rows'
+  // columns (so a row's sum is the scalar CSR's, bit for bit). blocked is false when a
+  // ghost block lacks a component among the ghost columns (then only the scalar CSR).
+  bool blocked = false;
+  std::vector<PetscInt> bptr, boff;
+  std::vector<double> bval;
 
   // A work array and the PETSc Vecs that alias it (for the ghost scatter).
   struct Buf {
@@ -127,6 +135,7 @@ struct LocalOp {
       mu.assign(a, a + nb);
       PetscCall(VecRestoreArrayRead(P.mu, &a));
     }
+    build_blocks(gcols);
     IS is;
     Vec g;
     PetscCall(ISCreateGeneral(PETSC_COMM_SELF, nghost, gcols.data(), PETSC_COPY_VALUES, &is));
@@ -167,6 +176,55 @@ struct LocalOp {
     PetscFunctionReturn(0);
   }
 
+  // The block CSR from the scalar one (see bptr); gcols: the ghost columns' global indices.
+  void build_blocks(const std::vector<PetscInt> &gcols)
+  {
+    blocked = false;
+    bptr.assign(nb + 1, 0);
+    boff.clear();
+    bval.clear();
+    // The first column of the block holding x[col] and the column's component.
+    auto base_of = [&](PetscInt col, PetscInt *base, PetscInt *comp) {
+      if (col < nown) {
+        *comp = col % d;
+        *base = col - *comp;
+        return true;
+      }
+      const PetscInt gi = col - nown, gc = gcols[gi];
+      *comp = gc % d;
+      *base = col - *comp;
+      if (gi - *comp < 0 || gi - *comp + d > nghost) return false;
+      for (PetscInt k = 0; k < d; ++k)
+        if (gcols[gi - *comp + k] != gc - *comp + k) return false;
+      return true;
+    };
+    std::vector<PetscInt> where;  // block base -> position among this contact's blocks
+    for (PetscInt c = 0; c < nb; ++c) {
+      const PetscInt first = (PetscInt)boff.size();
+      for (PetscInt a = 0; a < d; ++a) {
+        const PetscInt lr = c * d + a;
+        for (PetscInt k = ptr[lr]; k < ptr[lr + 1]; ++k) {
+          PetscInt base, comp;
+          if (!base_of(idx[k], &base, &comp)) return;
+          PetscInt pos = -1;
+          for (PetscInt m = first; m < (PetscInt)boff.size(); ++m)
+            if (boff[m] == base) { pos = m; break; }
+          if (pos < 0) {
+            pos = (PetscInt)boff.size();
+            boff.push_back(base);
+            bval.resize(bval.size() + d * d, 0.0);
+          }
+          bval[pos * d * d + a * d + comp] += val[k];
+        }
+      }
+      bptr[c + 1] = (PetscInt)boff.size();
+    }
+    // The blocks are in the order in which the contact's rows meet their columns (sorted
+    // by MatGetRow), so when every row of a contact has the same blocks (W assembled by
+    // dense blocks) each row's sum is the scalar CSR's, bit for bit.
+    blocked = true;
+  }
+
   // Off-diagonal-block part of row lr applied to x ([owned | ghost]).
   double offdiag(PetscInt lr, const double *x) const
   {
@@ -175,8 +233,30 @@ struct LocalOp {
     return s;
   }
   // u = W x (+ q when with_q), owned rows; x must have current ghosts.
+  // The same over the block CSR, d fixed at compile time.
+  template <int D>
+  void apply_blocked(const double *x, double *u, bool with_q) const
+  {
+    for (PetscInt c = 0; c < nb; ++c) {
+      double o[D] = {};
+      for (PetscInt k = bptr[c]; k < bptr[c + 1]; ++k) {
+        const double *B = &bval[k * D * D], *xj = x + boff[k];
+        for (int a = 0; a < D; ++a)
+          for (int b = 0; b < D; ++b) o[a] += B[a * D + b] * xj[b];
+      }
+      const double *Wc = &diag[c * D * D];
+      for (int a = 0; a < D; ++a) {
+        const PetscInt lr = c * D + a;
+        double s = with_q ? q[lr] : 0.0;
+        for (int b = 0; b < D; ++b) s += Wc[a * D + b] * x[c * D + b];
+        u[lr] = s + o[a];
+      }
+    }
+  }
   void apply(const double *x, double *u, bool with_q = true) const
   {
+    if (blocked && d == 2) return apply_blocked<2>(x, u, with_q);
+    if (blocked && d == 3) return apply_blocked<3>(x, u, with_q);
     for (PetscInt c = 0; c < nb; ++c) {
       const double *Wc = &diag[c * d * d];
       for (PetscInt a = 0; a < d; ++a) {

@@ -94,10 +94,50 @@ public:
   {
     for (PetscInt c = 0; c < op.nb; ++c) nscd::project(op.d, op.mu[c], &y[c * op.d]);
   }
+  // One Gauss-Seidel sweep over the block CSR, d fixed at compile time (the inner loops
+  // unrolled, the local solve inlined): each contact's local free velocity from its
+  // blocks, then the exact single-contact solve and the relaxation.
+  template <int D>
+  void sweep_blocked()
+  {
+    double *xa = x.a.data();
+    const PetscInt *bptr = op.bptr.data(), *boff = op.boff.data();
+    const double *bval = op.bval.data(), *q = op.q.data(), *mu = op.mu.data(), *diag = op.diag.data();
+    const char *bnd = boundary.data();
+    for (PetscInt c = 0; c < op.nb; ++c) {
+      double s[D] = {};
+      for (PetscInt k = bptr[c]; k < bptr[c + 1]; ++k) {
+        const double *B = bval + k * D * D, *xj = xa + boff[k];
+        for (int a = 0; a < D; ++a)
+          for (int b = 0; b < D; ++b) s[a] += B[a * D + b] * xj[b];
+      }
+      double qc[D], rc[D];
+      double *xc = xa + c * D;
+      for (int a = 0; a < D; ++a) {
+        qc[a] = q[c * D + a] + s[a];
+        rc[a] = xc[a];
+      }
+      local_solve(D, diag + c * D * D, qc, mu[c], rc);
+      const double w = bnd[c] ? omega_b : omega;
+      if (w == 1.0)
+        for (int a = 0; a < D; ++a) xc[a] = rc[a];
+      else
+        for (int a = 0; a < D; ++a) xc[a] = w * rc[a] + (1 - w) * xc[a];
+    }
+  }
+
   PetscErrorCode sweep(bool exchange) override
   {
     PetscFunctionBeginUser;
     PetscCall(PetscLogEventBegin(NCP_Sweep, 0, 0, 0, 0));
+    if (gauss_seidel && op.blocked && (op.d == 2 || op.d == 3)) {
+      if (op.d == 2) sweep_blocked<2>();
+      else sweep_blocked<3>();
+      u_valid = false;
+      if (exchange) PetscCall(op.exchange(x));
+      PetscCall(PetscLogEventEnd(NCP_Sweep, 0, 0, 0, 0));
+      PetscFunctionReturn(0);
+    }
     const PetscInt d = op.d, nb = op.nb;
     if (!gauss_seidel && !u_valid) op.apply(x.a.data(), uu.data());
     double qc[3], rc[3];
