@@ -105,12 +105,17 @@ PetscErrorCode run()
   std::vector<nscd::NcpReportField> fields;
   PetscCall(nscd::NcpSolverGetReport(solver, &fields));
 
+  // The sweeps' cost per contact update (the slowest rank's sweep time over the updates of
+  // all ranks, as nscd-sim's ns_per_contact_update); 0 for the types without sweeps.
+  double tsw = res.time_sweeps;
+  PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &tsw, 1, MPI_DOUBLE, MPI_MAX, comm));
+  const double updates = (double)res.sweeps * (double)P.n_contacts;
   nscd::JsonWriter js;
   js.add("file", std::string(file)).add("contacts", (long long)P.n_contacts).add("dim", (long long)P.dim)
     .add("solver", res.solver).add("ranks", (long long)size).add("sweeps", (long long)res.sweeps).add("status", res.status)
     .add("reason", std::string(nscd::NcpReasonName(res.reason)))
     .add("error", res.err.error).add("error_siconos", res.err.error_siconos).add("error_signorini", res.err.signorini).add("time", res.time).add("tol", so->tol)
-    .add("edge_cut", (long long)P.edge_cut);
+    .add("edge_cut", (long long)P.edge_cut).add("time_sweeps", tsw).add("ns_per_contact_update", updates > 0 && tsw > 0 ? 1e9 * tsw / updates : 0.0);
   if (res.solver == "anderson") js.add("npc_solver", so->npc_type);
   for (const auto &f : fields) {  // the type's own figures (NcpSolverGetReport)
     if (f.integer) js.add(f.name.c_str(), (long long)f.value);

@@ -95,6 +95,7 @@ struct AssembledSolveResult {
   double error_lcp = -1;   // vi only: the frictionless LCP residual it was judged on
   bool frictionless = false;
   double time = 0;         // seconds of the solve (wall, max over ranks)
+  double time_sweeps = 0;  // this rank's seconds in the sweeps (nlgs, jacobi, anderson; 0 for the others)
 };
 
 } // namespace nscd

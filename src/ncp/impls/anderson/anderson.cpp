@@ -424,6 +424,7 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
     PetscCall(ierr);
   }
   res->sweeps = fp.sweeps;
+  res->time_sweeps = fp.time_sweeps;
   res->reason = fp.reason;
   PetscFunctionReturn(0);
 }

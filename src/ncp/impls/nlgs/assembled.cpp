@@ -210,6 +210,7 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
   delete m;
   PetscCall(ierr);
   res->sweeps = fp.sweeps;
+  res->time_sweeps = fp.time_sweeps;
   res->reason = fp.reason;
   PetscFunctionReturn(0);
 }
