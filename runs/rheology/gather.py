@@ -24,6 +24,21 @@ SCOLS = ["time", "mu_eff_stress", "mu_eff_wall", "solid_fraction", "Ly", "inerti
          "inertial_number_boundary", "wall_ft", "wall_fn", "sweeps"]
 
 
+def split_name(name):
+    """'V1_dt0.01' -> ('V1', 'dt0.01'): the point and its variant tag (rheo.py's plan syntax)."""
+    base, _, tag = name.partition("_")
+    return base, tag
+
+
+def prep_h5(s, tag):
+    seed = None
+    for item in (tag.split("_") if tag else []):
+        if item.startswith("seed"):
+            seed = item[4:]
+    d = os.path.join(WORK, "set%d" % s)
+    return os.path.join(d, "prep.h5") if seed in (None, "1") else os.path.join(d, "seed%s" % seed, "prep.h5")
+
+
 def vkey(name):
     b = name[1:]
     return (b.endswith("lin"), float(b.replace("lin", "")))
@@ -43,7 +58,7 @@ def build_data(s, vdir):
     cs = sorted(glob.glob(os.path.join(vdir, "c[0-9][0-9][0-9].json")))
     if not cs:
         return
-    with h5py.File(os.path.join(WORK, "set%d" % s, "prep.h5"), "r") as f:
+    with h5py.File(prep_h5(s, split_name(name)[1]), "r") as f:
         g = f["snapshots"][sorted(f["snapshots"].keys())[-1]]
         r = g["particles/radius"][:]
         box = g.attrs["box"]
@@ -73,6 +88,7 @@ def build_data(s, vdir):
                            solid_fraction_bulk=m.get("solid_fraction_bulk"),
                            solid_fraction_bulk_error=m.get("solid_fraction_bulk_error"),
                            bulk_margin=m.get("bulk_margin"), largest_disk_mass=m.get("largest_disk_mass"),
+                           variant=js.get("variant", ""), variant_args=js.get("variant_args"),
                            Ly_mean=float(np.nanmean(area / (lx * a["solid_fraction"]))), profiles=prof))
     os.makedirs(DATA, exist_ok=True)
     base = os.path.join(DATA, "set%d_%s" % (s, name))
@@ -295,6 +311,128 @@ def write_table(points, fits):
         open(doc, "w").write(d)
 
 
+# ------------------------------------------------------------------ sensitivity
+# (quantity key in analyse(), label, decimals)
+SENS_Q = [("mu_stress", "mu_eff 5.6", 4), ("mu_wall", "mu_eff 5.7", 4), ("nu_bulk", "nu (bulk)", 4),
+          ("I_prof", "I_bulk (profile)", 4), ("Z", "Z", 3)]
+SENS_SETTING = {"dt": "time step", "tol": "solver tolerance", "seed": "seed (packing)", "wallmass": "wall mass"}
+
+
+def _setting(tag):
+    keys = [k for k in ("wallmass", "seed", "tol", "dt") if any(i.startswith(k) for i in tag.split("_"))]
+    return "+".join(sorted(keys))
+
+
+def sensitivity(points, variants):
+    """Each variant against the study's point of the same set and V (the baseline: dt 0.02,
+    tol 1e-3, seed 1, wall mass of one layer of disks): difference in units of the combined
+    error bar sqrt(e_v^2 + e_b^2) for mu_eff both ways, the bulk nu, the bulk I and Z.
+    Writes sensitivity.csv and sensitivity.md (also into docs/results.md between its
+    markers); a setting moves a figure when |d| / e > 2 anywhere."""
+    if not variants:
+        return
+    base = {(p["set"], p["V"]): p for p in points if p["start"] == "ramp"}
+    rows = []
+    for v in sorted(variants, key=lambda p: (p["set"], p["V"], list(SENS_SETTING).index(_setting(p["variant"]).split("+")[0])
+                                             if _setting(p["variant"]).split("+")[0] in SENS_SETTING else 9, p["variant"])):
+        b = base.get((v["set"], v["V"]))
+        if b is None:
+            continue
+        r = dict(set=v["set"], V=v["V"], variant=v["variant"], setting=_setting(v["variant"]),
+                 t_total=v["t_total"], t_avg_from=v["t_avg_from"], steady=v["steady"], converged=v["converged"],
+                 base_t_total=b["t_total"], base_t_avg_from=b["t_avg_from"], cpu_minutes=v["cpu_minutes"],
+                 sweeps_per_step=v["sweeps_per_step"], base_sweeps_per_step=b["sweeps_per_step"],
+                 not_converged_steps=v["not_converged_steps"])
+        zmax = 0.0
+        for q, _, _ in SENS_Q:
+            e = math.hypot(v[q + "_err"], b[q + "_err"])
+            d = v[q] - b[q]
+            z = d / e if e > 0 else math.nan
+            r.update({q: v[q], q + "_err": v[q + "_err"], q + "_base": b[q], q + "_base_err": b[q + "_err"],
+                      q + "_diff": d, q + "_z": z, q + "_rel": d / b[q] if b[q] else math.nan})
+            if np.isfinite(z):
+                zmax = max(zmax, abs(z))
+        r["max_abs_z"] = zmax
+        rows.append(r)
+    if not rows:
+        return
+    keys = list(rows[0].keys())
+    with open(os.path.join(HERE, "sensitivity.csv"), "w") as f:
+        f.write(",".join(keys) + ",git_rev_gather\n")
+        rev = git_rev()
+        for r in rows:
+            f.write(",".join(("%.6g" % r[k]) if isinstance(r[k], float) else str(r[k]) for k in keys) + "," + rev + "\n")
+    # the seeds among themselves: the scatter of the three packings about their mean against
+    # the error bars (chi2 per dof ~ 1 when the error bars cover the packing-to-packing spread)
+    seedchi = {}
+    for V in sorted(set(r["V"] for r in rows)):
+        sv = [r for r in rows if r["V"] == V and r["setting"] == "seed"]
+        if not sv:
+            continue
+        S = [base[(sv[0]["set"], V)]] + [next(p for p in variants if p["set"] == r["set"] and p["V"] == V and p["variant"] == r["variant"])
+                                         for r in sv]
+        if len(S) < 3:
+            continue
+        for q, _, _ in SENS_Q:
+            x = np.array([p[q] for p in S])
+            e = np.array([p[q + "_err"] for p in S])
+            w = 1 / e ** 2
+            m = np.sum(w * x) / np.sum(w)
+            seedchi[(V, q)] = (float(np.sum(((x - m) / e) ** 2)), len(S) - 1, float(np.std(x, ddof=1)), float(np.mean(e)))
+    fmt = lambda x, e, d: ("%.*f +- %.*f" % (d, x, d, e)) if np.isfinite(e) else ("%.*f" % (d, x))
+    L = ["| set | V | variant | t run (avg. from) | steady | sweeps/step | " + " | ".join(
+        "%s | d/e" % lab for _, lab, _ in SENS_Q) + " | max abs d/e |",
+         "| --- " * (6 + 2 * len(SENS_Q) + 1) + "|"]
+    done_base = set()
+    for r in rows:
+        b = base[(r["set"], r["V"])]
+        if (r["set"], r["V"]) not in done_base:
+            done_base.add((r["set"], r["V"]))
+            L.append("| %d | %g | **baseline** (dt 0.02, tol 1e-3, seed 1) | %.0f (%.0f) | %s | %.1f | %s | %.2f |" % (
+                r["set"], r["V"], b["t_total"], b["t_avg_from"], "yes" if b["steady"] else "no", b["sweeps_per_step"],
+                " | ".join("%s | -" % fmt(b[q], b[q + "_err"], d) for q, _, d in SENS_Q), 0.0))
+        L.append("| %d | %g | %s | %.0f (%.0f) | %s | %.1f | %s | %.1f |" % (
+            r["set"], r["V"], r["variant"], r["t_total"], r["t_avg_from"], "yes" if r["steady"] else "no", r["sweeps_per_step"],
+            " | ".join("%s | %+.1f" % (fmt(r[q], r[q + "_err"], d), r[q + "_z"]) for q, _, d in SENS_Q), r["max_abs_z"]))
+    L.append("")
+    L.append("d/e: (variant - baseline) / sqrt(e_variant^2 + e_baseline^2), e the block-averaged error bars "
+             "(Z and the bulk nu: the scatter of the 250-unit chunk means after t_ss).")
+    L.append("")
+    L.append("Verdicts (a figure moves when |d/e| > 2; with %d comparisons per setting and V, one |d/e| of 2-3 "
+             "is expected by chance now and then, 3 is not):" % len(SENS_Q))
+    L.append("")
+    for st in ("seed", "dt", "tol", "wallmass"):
+        R = [r for r in rows if r["setting"] == st]
+        if not R:
+            L.append("* %s: not run" % SENS_SETTING[st])
+            continue
+        parts = []
+        for r in R:
+            moved = ["%s %+.1f" % (lab, r[q + "_z"]) for q, lab, _ in SENS_Q if np.isfinite(r[q + "_z"]) and abs(r[q + "_z"]) > 2]
+            parts.append("V = %g %s: %s" % (r["V"], r["variant"], ("moves " + ", ".join(moved)) if moved else
+                                            "within (max |d/e| %.1f)" % r["max_abs_z"]))
+        zz = max(r["max_abs_z"] for r in R)
+        verdict = "within the error bars" if zz <= 2 else ("marginal (2 < |d/e| <= 3)" if zz <= 3 else "MOVES beyond the error bars")
+        L.append("* %s: **%s** -- %s" % (SENS_SETTING[st], verdict, "; ".join(parts)))
+    if seedchi:
+        L.append("")
+        L.append("Seeds 1-3 among themselves (chi2 of the three about their weighted mean, 2 dof; spread = their "
+                 "standard deviation against the mean error bar):")
+        L.append("")
+        for V in sorted(set(k[0] for k in seedchi)):
+            L.append("* V = %g: " % V + "; ".join("%s chi2 %.1f, spread %.2g vs error %.2g" % (
+                lab, seedchi[(V, q)][0], seedchi[(V, q)][2], seedchi[(V, q)][3]) for q, lab, _ in SENS_Q))
+    txt = "\n".join(L)
+    open(os.path.join(HERE, "sensitivity.md"), "w").write(txt + "\n")
+    doc = os.path.join(ROOT, "docs", "results.md")
+    d = open(doc).read()
+    a_, b_ = "<!-- rheology-sensitivity: generated by runs/rheology/gather.py -->", "<!-- end rheology-sensitivity -->"
+    if a_ in d and b_ in d:
+        d = d[:d.index(a_) + len(a_)] + "\n" + txt + "\n" + d[d.index(b_):]
+        open(doc, "w").write(d)
+    print(txt)
+
+
 # ------------------------------------------------------------------ main
 def main():
     import matplotlib
@@ -305,10 +443,19 @@ def main():
             for vdir in glob.glob(os.path.join(WORK, "set%d" % s, "V*")):
                 build_data(s, vdir)
     points, profs, series = [], {}, {}
+    variants = []        # the sensitivity study's points (data/setS_V<V>_<TAG>.csv)
     for base in sorted(glob.glob(os.path.join(DATA, "set*_V*.csv"))):
         b = os.path.basename(base)[:-4]
-        s, name = int(b.split("_")[0][3:]), b.split("_")[1]
+        s, full = int(b.split("_")[0][3:]), b.split("_", 1)[1]
+        name, tag = split_name(full)
         a, ch = load_point(base[:-4])
+        if tag:
+            if a.ndim == 0 or len(np.atleast_1d(a)) < 20:
+                continue
+            p, _ = analyse(s, name, a, ch)
+            p["variant"] = tag
+            variants.append(p)
+            continue
         if a.ndim == 0 or len(np.atleast_1d(a)) < 20:
             continue
         p, prof = analyse(s, name, a, ch)
@@ -462,6 +609,7 @@ def main():
         fig.savefig(os.path.join(HERE, "series_set%d.png" % s), dpi=80)
         plt.close(fig)
     write_table(points, fits)
+    sensitivity(points, variants)
     for p in points:
         print("set %d %-7s %-6s t %6.0f steady %-5s t_ss %6.0f (issue15 %6.0f) I %.3g+-%.2g Iprof %.3g+-%.2g Ibd %.3g mu %.4f+-%.4f / %.4f+-%.4f nu %.4f+-%.4f Z %.3f conv %s %s" % (
             p["set"], "%g" % p["V"], p["start"], p["t_total"], p["steady"], p["t_ss"], p["t_ss_issue15"], p["I_bulk"], p["I_bulk_err"], p["I_prof"], p["I_prof_err"], p["I_prof_boundary"],

@@ -2,12 +2,23 @@
 """The shear rheology of thesis chapter 5 (issue 15): mu_eff(I) and nu(I) over Table 5.1's
 sets 1, 2 and 4, run in restartable chunks.
 
-  rheo.py prep SET                     prepare the set once (thesis 5.2), walls at rest
+  rheo.py prep SET [seed=N]            prepare the set once (thesis 5.2), walls at rest
   rheo.py run [--plan FILE] [-j 2] [--deadline HH:MM] [--stop HH:MM]
                                        run the plan's points in chunks, resuming each
                                        from its last complete chunk
   rheo.py gather                       series, detector, averages, CSV, plots, fits
   rheo.py status                       time done per point
+
+Plan lines: "SET V T_TARGET [KEY=VALUE ...]". Without KEY=VALUE a point of the study; with
+them a variant of it for the sensitivity study (issue 15), in its own work directory and
+data file (work/setS/V<V>_<TAG>/, data/setS_V<V>_<TAG>.csv, TAG the settings joined by "_",
+e.g. V1_dt0.01, V1_tol1e-4, V1_seed2, V1_wallmass4x):
+  dt=0.01        time step (the sampling interval stays 0.2 time units: -cd_measure_every
+                 0.2 / dt steps; chunks of the same time length)
+  tol=1e-4       the solver's -cd_tol in every chunk (the preparation keeps 1e-3)
+  seed=2         -cd_seed: its own preparation, work/setS/seed2/prep.h5 (seed 1 = the study's)
+  wallmass=4x    -cd_wall_mass: 4 times the preparation's top-wall mass (one layer of disks,
+                 0.6388 rho Lx / 0.9); a plain number is the mass itself
 
 Layout: work/setS/prep.h5 (the prepared packing), work/setS/V<V>/cNNN.{h5,json,log,csv.gz}
 (one chunk each: the HDF5 holds the first and last snapshot, the last is the next chunk's
@@ -52,6 +63,81 @@ COLS = ["time", "mu_eff_stress", "mu_eff_wall", "solid_fraction", "wall_top_y", 
         "inertial_number_boundary", "wall_ft", "wall_fn", "sweeps"]
 
 
+VARIANT_KEYS = ("wallmass", "seed", "tol", "dt")     # longest first (tag parsing)
+
+
+def parse_variant(tokens):
+    """KEY=VALUE tokens of a plan line -> the canonical tag ("" for the study's point)."""
+    var = {}
+    for tok in tokens:
+        k, sep, val = tok.partition("=")
+        if not sep or k not in VARIANT_KEYS or not val:
+            raise ValueError("plan: %r is not KEY=VALUE with KEY in %s" % (tok, ", ".join(VARIANT_KEYS)))
+        if k == "wallmass":
+            float(val[:-1] if val.endswith("x") else val)
+        elif k == "seed":
+            int(val)
+        else:
+            float(val)
+        var[k] = val
+    return "_".join(k + var[k] for k in sorted(var))
+
+
+def variant_of(tag):
+    """The tag's settings: {"dt": "0.01", ...} (values as written in the plan)."""
+    var = {}
+    for item in (tag.split("_") if tag else []):
+        for k in VARIANT_KEYS:
+            if item.startswith(k):
+                var[k] = item[len(k):]
+                break
+        else:
+            raise ValueError("variant tag %r: unknown item %r" % (tag, item))
+    return var
+
+
+def variant_dt(tag):
+    return float(variant_of(tag).get("dt", DT))
+
+
+def measure_every(tag):
+    # the same sampling interval in time (0.2) whatever the time step
+    me = MEASURE_EVERY * DT / variant_dt(tag)
+    assert abs(me - round(me)) < 1e-9, "dt %g: 0.2 / dt is not a whole number of steps" % variant_dt(tag)
+    return int(round(me))
+
+
+def prep_dir(s, tag=""):
+    # the study's preparation (seed 1) or the seed variant's own
+    seed = variant_of(tag).get("seed")
+    d = os.path.join(WORK, "set%d" % s)
+    return d if seed in (None, "1") else os.path.join(d, "seed%s" % seed)
+
+
+def prep_key(s, tag=""):
+    return ("prep", prep_dir(s, tag))
+
+
+def wall_mass(s, tag):
+    """-cd_wall_mass of a wallmass variant (None otherwise): Nx = N times the top wall's
+    mass in the preparation's file."""
+    w = variant_of(tag).get("wallmass")
+    if w is None:
+        return None
+    if not w.endswith("x"):
+        return float(w)
+    import h5py
+    with h5py.File(os.path.join(prep_dir(s, tag), "prep.h5"), "r") as f:
+        g = f["snapshots"][sorted(f["snapshots"].keys())[-1]]
+        m = [float(x) for x in g["walls/mass"][:] if np.isfinite(x) and x > 0]
+    assert len(m) == 1, "expected one free wall in the preparation, masses %s" % m
+    return float(w[:-1]) * m[0]
+
+
+def pname(v, tag=""):
+    return vname(v) + ("_" + tag if tag else "")
+
+
 def vname(v):
     # v: a float (walls ramped from rest) or "0.5lin" (the default start of nscd-sim: a
     # fresh preparation and the linear velocity profile at once, 5.2)
@@ -62,8 +148,8 @@ def vval(v):
     return v if isinstance(v, float) else float(v.replace("lin", ""))
 
 
-def point_dir(s, v):
-    return os.path.join(WORK, "set%d" % s, vname(v))
+def point_dir(s, v, tag=""):
+    return os.path.join(WORK, "set%d" % s, pname(v, tag))
 
 
 def ramp_time(v):
@@ -84,12 +170,12 @@ def nice_cmd(args):
 
 
 # ---------------------------------------------------------------- preparation
-def prep(s):
-    d = os.path.join(WORK, "set%d" % s)
+def prep(s, tag=""):
+    d = prep_dir(s, tag)
     os.makedirs(d, exist_ok=True)
     if os.path.exists(os.path.join(d, "prep.json")):
         return
-    args = prep_args(s)
+    args = prep_args(s, tag)
     with open(os.path.join(d, "prep.log"), "w") as log:
         subprocess.run(nice_cmd(args), cwd=d, stdout=log, stderr=subprocess.STDOUT, check=True, env=mpi_env())
     os.rename(os.path.join(d, "prep.json.tmp"), os.path.join(d, "prep.json"))
@@ -112,50 +198,62 @@ def prep_geometry(s):
 
 
 # ---------------------------------------------------------------- chunks
-def chunks_done(s, v):
-    d = point_dir(s, v)
+def chunks_done(s, v, tag=""):
+    d = point_dir(s, v, tag)
     out = []
     for j in sorted(glob.glob(os.path.join(d, "c[0-9][0-9][0-9].json"))):
         out.append(j)
     return out
 
 
-def time_done(s, v):
-    done = chunks_done(s, v)
+def time_done(s, v, tag=""):
+    done = chunks_done(s, v, tag)
     if not done:
         return 0.0
     with open(done[-1]) as f:
         return float(json.load(f)["time"])
 
 
-def chunk_args(s, v, k):
+def chunk_args(s, v, k, tag=""):
     c = SETS[s]
-    d = point_dir(s, v)
-    steps = int(round(c["chunk_t"] / DT))
-    steps -= steps % MEASURE_EVERY
+    d = point_dir(s, v, tag)
+    var = variant_of(tag)
+    dt_ = variant_dt(tag)
+    me = measure_every(tag)
+    steps = int(round(c["chunk_t"] / dt_))
+    steps -= steps % me
     lin = not isinstance(v, float)
-    load = os.path.join(WORK, "set%d" % s, "prep.h5") if k == 0 else os.path.join(d, "c%03d.h5" % (k - 1))
+    assert not (lin and tag), "variants of the linear start are not supported"
+    load = os.path.join(prep_dir(s, tag), "prep.h5") if k == 0 else os.path.join(d, "c%03d.h5" % (k - 1))
     args = ["-cd_scene", "shear", "-cd_n", str(c["n"]), "-cd_aspect", str(c["aspect"])]
     if not (lin and k == 0):
         args += ["-cd_load", load]
     args += ["-cd_velocity", repr(vval(v)), "-cd_steps", str(steps), "-cd_bulk_margin", str(c["h"]),
-            "-cd_measure_every", str(MEASURE_EVERY), "-cd_output", "c%03d" % k, "-cd_output_every", "0",
+            "-cd_measure_every", str(me), "-cd_output", "c%03d" % k, "-cd_output_every", "0",
             "-cd_csv", "c%03d.csv" % k, "-cd_summary", "c%03d.json.tmp" % k,
-            "-cd_steady", "fraction", "-cd_steady_fraction", "0", "-cd_quiet"] + SOLVER
+            "-cd_steady", "fraction", "-cd_steady_fraction", "0", "-cd_quiet"] + solver(tag)
+    # the variant's settings, in every chunk (a restart takes dt and the solver from the
+    # options, the walls from the file unless -cd_wall_mass is given: given again, same value)
+    if "dt" in var:
+        args += ["-cd_dt", var["dt"]]
+    if "seed" in var:
+        args += ["-cd_seed", var["seed"]]
+    if "wallmass" in var:
+        args += ["-cd_wall_mass", repr(wall_mass(s, tag))]
     if k == 0 and not lin:
         args += ["-cd_velocity_ramp", repr(ramp_time(v))]
     return args
 
 
-def clean_incomplete(s, v):
-    d = point_dir(s, v)
-    k = len(chunks_done(s, v))
+def clean_incomplete(s, v, tag=""):
+    d = point_dir(s, v, tag)
+    k = len(chunks_done(s, v, tag))
     for f in glob.glob(os.path.join(d, "c%03d.*" % k)):
         os.remove(f)
 
 
-def finish_chunk(s, v, k, cpu, wall):
-    d = point_dir(s, v)
+def finish_chunk(s, v, k, cpu, wall, tag=""):
+    d = point_dir(s, v, tag)
     base = os.path.join(d, "c%03d" % k)
     a = np.genfromtxt(base + ".csv", delimiter=",", names=True)
     m = np.isfinite(a["mu_eff_stress"]) | np.isfinite(a["solid_fraction"])
@@ -171,35 +269,46 @@ def finish_chunk(s, v, k, cpu, wall):
         js = json.load(f)
     js["cpu_seconds"] = cpu
     js["wall_seconds"] = wall
-    js["t_begin"] = float(a["time"][0] - DT)
+    js["t_begin"] = float(a["time"][0] - variant_dt(tag))
+    if tag:
+        js["variant"] = tag
+        js["variant_args"] = chunk_args(s, v, k, tag)
     with open(base + ".json.tmp", "w") as f:
         json.dump(js, f)
     os.rename(base + ".json.tmp", base + ".json")
 
 
-def prep_args(s):
+def solver(tag=""):
+    tol = variant_of(tag).get("tol")
+    return SOLVER if tol is None else ["-cd_tol", tol] + SOLVER[2:]
+
+
+def prep_args(s, tag=""):
+    # the preparation depends on the seed only (dt, tol and the wall mass change the shear)
     c = SETS[s]
+    seed = variant_of(tag).get("seed")
     return ["-cd_scene", "shear", "-cd_n", str(c["n"]), "-cd_aspect", str(c["aspect"]), "-cd_velocity", "0",
-            "-cd_steps", "0", "-cd_output", "prep", "-cd_summary", "prep.json.tmp"] + SOLVER
+            "-cd_steps", "0", "-cd_output", "prep", "-cd_summary", "prep.json.tmp"] + SOLVER + \
+        ([] if seed in (None, "1") else ["-cd_seed", seed])
 
 
 class PrepJob:
-    def __init__(self, s):
-        self.s = s
-        d = os.path.join(WORK, "set%d" % s)
+    def __init__(self, s, tag=""):
+        self.s, self.tag = s, tag
+        self.d = d = prep_dir(s, tag)
         os.makedirs(d, exist_ok=True)
         self.log = open(os.path.join(d, "prep.log"), "w")
-        self.p = subprocess.Popen(nice_cmd(prep_args(s)), cwd=d, stdout=self.log, stderr=subprocess.STDOUT, env=mpi_env())
+        self.p = subprocess.Popen(nice_cmd(prep_args(s, tag)), cwd=d, stdout=self.log, stderr=subprocess.STDOUT, env=mpi_env())
         self.pid = self.p.pid
 
 
 class Job:
-    def __init__(self, s, v, k):
-        self.s, self.v, self.k = s, v, k
-        d = point_dir(s, v)
+    def __init__(self, s, v, k, tag=""):
+        self.s, self.v, self.k, self.tag = s, v, k, tag
+        d = point_dir(s, v, tag)
         self.log = open(os.path.join(d, "c%03d.log" % k), "w")
         self.t0 = time.time()
-        self.p = subprocess.Popen(nice_cmd(chunk_args(s, v, k)), cwd=d, stdout=self.log, stderr=subprocess.STDOUT,
+        self.p = subprocess.Popen(nice_cmd(chunk_args(s, v, k, tag)), cwd=d, stdout=self.log, stderr=subprocess.STDOUT,
                                   env=mpi_env())
         self.pid = self.p.pid
         RUNNING.add(self.p)
@@ -210,7 +319,8 @@ def cpu_of(pid_usage_before):
 
 
 def load_plan(path):
-    # Lines "SET V T_TARGET" in stages separated by blank lines or "stage" lines.
+    # Lines "SET V T_TARGET [KEY=VALUE ...]" in stages separated by blank lines or "stage"
+    # lines; a point is (SET, V, TAG), TAG "" for the study's own points.
     stages, cur = [], []
     with open(path) as f:
         for line in f:
@@ -220,8 +330,8 @@ def load_plan(path):
                     stages.append(cur)
                     cur = []
                 continue
-            s, v, t = line.split()
-            cur.append((int(s), v if v.endswith("lin") else float(v), float(t)))
+            s, v, t, *var = line.split()
+            cur.append((int(s), v if v.endswith("lin") else float(v), float(t), parse_variant(var)))
     if cur:
         stages.append(cur)
     return stages
@@ -265,10 +375,10 @@ def run_(args):
                 r = j.p.poll()
                 if r is not None:
                     jobs.remove(j)
-                    busy.discard(("prep", j.s))
+                    busy.discard(prep_key(j.s, j.tag))
                     if r == 0:
-                        os.rename(os.path.join(WORK, "set%d" % j.s, "prep.json.tmp"), os.path.join(WORK, "set%d" % j.s, "prep.json"))
-                    print("%s set %d: preparation ended (rc %d)" % (dt.datetime.utcnow().strftime("%H:%M:%S"), j.s, r), flush=True)
+                        os.rename(os.path.join(j.d, "prep.json.tmp"), os.path.join(j.d, "prep.json"))
+                    print("%s set %d: preparation %s ended (rc %d)" % (dt.datetime.utcnow().strftime("%H:%M:%S"), j.s, j.d, r), flush=True)
                     if r != 0:
                         return
                 continue
@@ -281,21 +391,21 @@ def run_(args):
                 j.log.close()
                 jobs.remove(j)
                 RUNNING.discard(j.p)
-                busy.discard((j.s, j.v))
+                busy.discard((j.s, j.v, j.tag))
                 wall = time.time() - j.t0
                 # CPU time of the child: from /proc not available after exit; use the log's summary
-                base = os.path.join(point_dir(j.s, j.v), "c%03d" % j.k)
+                base = os.path.join(point_dir(j.s, j.v, j.tag), "c%03d" % j.k)
                 if r == 0 and os.path.exists(base + ".json.tmp"):
                     cpu = j.cpu
-                    finish_chunk(j.s, j.v, j.k, cpu, wall)
+                    finish_chunk(j.s, j.v, j.k, cpu, wall, j.tag)
                     print("%s set %d %s chunk %d done: t = %.0f (%.0f s wall, %.0f s cpu)" %
-                          (dt.datetime.utcnow().strftime("%H:%M:%S"), j.s, vname(j.v), j.k, time_done(j.s, j.v), wall, cpu),
+                          (dt.datetime.utcnow().strftime("%H:%M:%S"), j.s, pname(j.v, j.tag), j.k, time_done(j.s, j.v, j.tag), wall, cpu),
                           flush=True)
                 else:
-                    print("set %d %s chunk %d failed or stopped (rc %s): removed" % (j.s, vname(j.v), j.k, r), flush=True)
-                    clean_incomplete(j.s, j.v)
+                    print("set %d %s chunk %d failed or stopped (rc %s): removed" % (j.s, pname(j.v, j.tag), j.k, r), flush=True)
+                    clean_incomplete(j.s, j.v, j.tag)
                     if r != -15:
-                        busy.add(("failed", j.s, j.v))
+                        busy.add(("failed", j.s, j.v, j.tag))
         for j in jobs:
             if isinstance(j, PrepJob):
                 continue
@@ -310,30 +420,32 @@ def run_(args):
         # work/STOP: launch nothing more, finish the running chunks, exit (to restart the driver)
         graceful = os.path.exists(os.path.join(WORK, "STOP"))
         while not graceful and len(jobs) < args.j and time.time() < deadline and si < len(stages):
-            todo = [(time_done(s, v) / t, s, v) for s, v, t in stages[si]
-                    if time_done(s, v) < t - 1e-6 and (s, v) not in busy and ("failed", s, v) not in busy]
+            # least progress first; ties in the plan's order (the sensitivity stages list
+            # their variants by priority)
+            todo = [(time_done(s, v, g) / t, i, s, v, g) for i, (s, v, t, g) in enumerate(stages[si])
+                    if time_done(s, v, g) < t - 1e-6 and (s, v, g) not in busy and ("failed", s, v, g) not in busy]
             if not todo:
-                if not any((s, v) in busy for s, v, _ in stages[si]):
+                if not any((s, v, g) in busy for s, v, _, g in stages[si]):
                     si += 1
                     continue
                 break
-            todo.sort(key=lambda x: (x[0], x[1], vval(x[2])))
-            _, s, v = todo[0]
-            if not os.path.exists(os.path.join(WORK, "set%d" % s, "prep.json")):
-                if ("prep", s) in busy:
+            todo.sort(key=lambda x: (x[0], x[1]))
+            _, _, s, v, g = todo[0]
+            if not os.path.exists(os.path.join(prep_dir(s, g), "prep.json")):
+                if prep_key(s, g) in busy:
                     break
-                jobs.append(PrepJob(s))
-                busy.add(("prep", s))
-                print("%s set %d: preparation started" % (dt.datetime.utcnow().strftime("%H:%M:%S"), s), flush=True)
+                jobs.append(PrepJob(s, g))
+                busy.add(prep_key(s, g))
+                print("%s set %d: preparation %s started" % (dt.datetime.utcnow().strftime("%H:%M:%S"), s, prep_dir(s, g)), flush=True)
                 continue
-            os.makedirs(point_dir(s, v), exist_ok=True)
-            clean_incomplete(s, v)
-            k = len(chunks_done(s, v))
-            j = Job(s, v, k)
+            os.makedirs(point_dir(s, v, g), exist_ok=True)
+            clean_incomplete(s, v, g)
+            k = len(chunks_done(s, v, g))
+            j = Job(s, v, k, g)
             j.cpu = 0.0
             jobs.append(j)
-            busy.add((s, v))
-            print("%s set %d %s chunk %d started (pid %d)" % (dt.datetime.utcnow().strftime("%H:%M:%S"), s, vname(v), k, j.pid),
+            busy.add((s, v, g))
+            print("%s set %d %s chunk %d started (pid %d)" % (dt.datetime.utcnow().strftime("%H:%M:%S"), s, pname(v, g), k, j.pid),
                   flush=True)
         if not jobs:
             break
@@ -350,16 +462,22 @@ def proc_cpu(pid, last):
         return last
 
 
+def split_name(name):
+    """'V1_dt0.01' -> (1.0, 'dt0.01'); 'V0.5lin' -> ('0.5lin', '')."""
+    b, _, tag = name[1:].partition("_")
+    return (b if b.endswith("lin") else float(b)), tag
+
+
 def status(args):
     for s in sorted(SETS):
-        for d in sorted(glob.glob(os.path.join(WORK, "set%d" % s, "V*")), key=lambda p: float(os.path.basename(p)[1:].replace("lin", ""))):
-            b = os.path.basename(d)[1:]
-            v = b if b.endswith("lin") else float(b)
-            cs = chunks_done(s, v)
+        for d in sorted(glob.glob(os.path.join(WORK, "set%d" % s, "V*")),
+                        key=lambda p: (vval(split_name(os.path.basename(p))[0]), split_name(os.path.basename(p))[1])):
+            v, tag = split_name(os.path.basename(d))
+            cs = chunks_done(s, v, tag)
             cpu = sum(json.load(open(c)).get("cpu_seconds", 0) for c in cs)
-            t = time_done(s, v)
-            print("set %d %-8s chunks %3d t %7.0f cpu %6.0f s (%.0f t per cpu-minute)" %
-                  (s, vname(v), len(cs), t, cpu, t / (cpu / 60) if cpu > 0 else float("nan")))
+            t = time_done(s, v, tag)
+            print("set %d %-18s chunks %3d t %7.0f cpu %6.0f s (%.0f t per cpu-minute)" %
+                  (s, pname(v, tag), len(cs), t, cpu, t / (cpu / 60) if cpu > 0 else float("nan")))
 
 
 def main():
@@ -367,6 +485,7 @@ def main():
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("prep")
     p.add_argument("set", type=int)
+    p.add_argument("settings", nargs="*", help="KEY=VALUE (seed=N: that seed's preparation)")
     p = sub.add_parser("run")
     p.add_argument("--plan", default=os.path.join(HERE, "plan.txt"))
     p.add_argument("-j", type=int, default=2)
@@ -376,7 +495,7 @@ def main():
     sub.add_parser("status")
     a = ap.parse_args()
     if a.cmd == "prep":
-        prep(a.set)
+        prep(a.set, parse_variant(a.settings))
     elif a.cmd == "run":
         run(a)
     elif a.cmd == "status":
