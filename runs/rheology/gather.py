@@ -313,7 +313,8 @@ def write_table(points, fits):
 
 # ------------------------------------------------------------------ sensitivity
 # (quantity key in analyse(), label, decimals)
-SENS_Q = [("mu_stress", "mu_eff 5.6", 4), ("mu_wall", "mu_eff 5.7", 4), ("nu_bulk", "nu (bulk)", 4),
+SENS_Q = [("mu_stress", "mu_eff 5.6", 4), ("mu_stress_tavg", "mu_eff 5.6, ratio of time averages", 4),
+          ("mu_wall", "mu_eff 5.7", 4), ("nu_bulk", "nu (bulk)", 4),
           ("I_prof", "I_bulk (profile)", 4), ("Z", "Z", 3)]
 SENS_SETTING = {"dt": "time step", "tol": "solver tolerance", "seed": "seed (packing)", "wallmass": "wall mass"}
 
@@ -396,7 +397,9 @@ def sensitivity(points, variants):
             " | ".join("%s | %+.1f" % (fmt(r[q], r[q + "_err"], d), r[q + "_z"]) for q, _, d in SENS_Q), r["max_abs_z"]))
     L.append("")
     L.append("d/e: (variant - baseline) / sqrt(e_variant^2 + e_baseline^2), e the block-averaged error bars "
-             "(Z and the bulk nu: the scatter of the 250-unit chunk means after t_ss).")
+             "(Z, the bulk nu, I_bulk from the profile and the ratio of time averages: the scatter of the 250-unit "
+             "chunk values after t_ss). mu_eff 5.6 is the mean of per-sample ratios (nscd-sim's mu_eff_stress); "
+             "Z counts the contacts with a positive normal impulse in the sampled step.")
     L.append("")
     L.append("Verdicts (a figure moves when |d/e| > 2; with %d comparisons per setting and V, one |d/e| of 2-3 "
              "is expected by chance now and then, 3 is not):" % len(SENS_Q))
