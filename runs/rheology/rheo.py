@@ -17,8 +17,9 @@ e.g. V1_dt0.01, V1_tol1e-4, V1_seed2, V1_wallmass4x):
                  0.2 / dt steps; chunks of the same time length)
   tol=1e-4       the solver's -cd_tol in every chunk (the preparation keeps 1e-3)
   seed=2         -cd_seed: its own preparation, work/setS/seed2/prep.h5 (seed 1 = the study's)
-  wallmass=4x    -cd_wall_mass: 4 times the preparation's top-wall mass (one layer of disks,
-                 0.6388 rho Lx / 0.9); a plain number is the mass itself
+  wallmass=4x    -cd_wall_mass: 4 times the preparation's wall mass (both walls are free in
+                 y, each of one layer of disks, 0.6388 rho Lx / 0.9); a plain number is the
+                 mass itself
 
 Layout: work/setS/prep.h5 (the prepared packing), work/setS/V<V>/cNNN.{h5,json,log,csv.gz}
 (one chunk each: the HDF5 holds the first and last snapshot, the last is the next chunk's
@@ -119,8 +120,8 @@ def prep_key(s, tag=""):
 
 
 def wall_mass(s, tag):
-    """-cd_wall_mass of a wallmass variant (None otherwise): Nx = N times the top wall's
-    mass in the preparation's file."""
+    """-cd_wall_mass of a wallmass variant (None otherwise): Nx = N times the walls' mass
+    in the preparation's file."""
     w = variant_of(tag).get("wallmass")
     if w is None:
         return None
@@ -129,8 +130,9 @@ def wall_mass(s, tag):
     import h5py
     with h5py.File(os.path.join(prep_dir(s, tag), "prep.h5"), "r") as f:
         g = f["snapshots"][sorted(f["snapshots"].keys())[-1]]
+        # the shear cell's two walls are both free in y (5.2), with the same mass
         m = [float(x) for x in g["walls/mass"][:] if np.isfinite(x) and x > 0]
-    assert len(m) == 1, "expected one free wall in the preparation, masses %s" % m
+    assert m and max(m) == min(m), "expected free walls of one mass in the preparation, masses %s" % m
     return float(w[:-1]) * m[0]
 
 
