@@ -394,7 +394,8 @@ def sensitivity(points, variants):
                 " | ".join("%s | -" % fmt(b[q], b[q + "_err"], d) for q, _, d in SENS_Q), 0.0))
         L.append("| %d | %g | %s | %.0f (%.0f) | %s | %.1f | %s | %.1f |" % (
             r["set"], r["V"], r["variant"], r["t_total"], r["t_avg_from"], "yes" if r["steady"] else "no", r["sweeps_per_step"],
-            " | ".join("%s | %+.1f" % (fmt(r[q], r[q + "_err"], d), r[q + "_z"]) for q, _, d in SENS_Q), r["max_abs_z"]))
+            " | ".join("%s | %s" % (fmt(r[q], r[q + "_err"], d), ("%+.1f" % r[q + "_z"]) if np.isfinite(r[q + "_z"]) else "no error")
+                       for q, _, d in SENS_Q), r["max_abs_z"]))
     L.append("")
     L.append("d/e: (variant - baseline) / sqrt(e_variant^2 + e_baseline^2), e the block-averaged error bars "
              "(Z, the bulk nu, I_bulk from the profile and the ratio of time averages: the scatter of the 250-unit "
