@@ -599,6 +599,20 @@ PetscErrorCode Summary(const RunState &run, const DecomposeOptions &dopt, const 
       .add("time_detect_per_step", sim.steps_done > 0 ? sim.time_detect / sim.steps_done : 0.0);
     js.add("detect_reuse", d);
   }
+  {
+    // Islands (-cd_islands): the last solve's islands (global), and the sweeps saved over the run.
+    const SolveStats &ls = sim.last.solve;
+    const char *modes[] = {"auto", "on", "off"};
+    JsonWriter d;
+    d.add("mode", modes[(int)sim.solver.islands]).add("on_last", ls.islands_on).add("solves_on", (long long)sim.islands_solves)
+      .add("solves_reusing", (long long)sim.islands_reused).add("time_islands", sim.time_islands)
+      .add("islands_last", ls.islands).add("size_1", ls.islands_1).add("size_2_10", ls.islands_2_10)
+      .add("size_11_100", ls.islands_11_100).add("size_gt100", ls.islands_gt100).add("largest", ls.islands_largest)
+      .add("spanning_ranks", ls.islands_spanning).add("rows_last", ls.row_updates_full > 0 && ls.sweeps > 0 ? ls.row_updates_full / ls.sweeps : 0.0)
+      .add("row_updates", sim.contact_updates).add("row_updates_full", sim.row_updates_full)
+      .add("saved_fraction", sim.row_updates_full > 0 ? 1.0 - sim.contact_updates / sim.row_updates_full : 0.0);
+    js.add("islands", d);
+  }
   if (run.dist) {
     const DecomposeStats &ds = run.dist->stats();
     JsonWriter d;

@@ -135,6 +135,39 @@ PetscErrorCode BuildGas(const SceneParams &sp, Scene *s)
   PetscFunctionReturn(0);
 }
 
+// Clusters of known components (the test of -cd_islands): -cd_n disks of diameter 1 in
+// horizontal lines of touching disks whose lengths cycle through 1, 2, 3, 5, 8, 13, 21
+// (the last one cut to what is left of n), one line per slot of a grid of slots 25 wide
+// and 4 high (so lines are 4 apart), no walls, no gravity; every disk moves towards its
+// line's centre at 0.1 times its distance from it, so every contact of a line closes.
+// A line of s disks is one island of s - 1 rows; a lone disk has no row.
+PetscErrorCode BuildClusters(const SceneParams &sp, Scene *s)
+{
+  PetscFunctionBeginUser;
+  const PetscInt cyc[7] = {1, 2, 3, 5, 8, 13, 21};
+  std::vector<PetscInt> len;
+  for (PetscInt left = sp.n, k = 0; left > 0; ++k) {
+    const PetscInt l = std::min(left, cyc[k % 7]);
+    len.push_back(l);
+    left -= l;
+  }
+  const PetscInt nl = (PetscInt)len.size();
+  const PetscInt ncol = std::max((PetscInt)1, (PetscInt)std::ceil(std::sqrt((double)nl)));
+  const PetscInt nrow = (nl + ncol - 1) / ncol;
+  s->box = Box{0.0, 25.0 * ncol, 0.0, 4.0 * nrow, false};
+  PetscInt id = 0;
+  for (PetscInt c = 0; c < nl; ++c) {
+    const double x0 = 25.0 * (c % ncol) + 2.0, y = 4.0 * (c / ncol) + 2.0, xc = x0 + 0.5 * (len[c] - 1);
+    for (PetscInt k = 0; k < len[c]; ++k, ++id) {
+      const double x = x0 + k;
+      s->p.add_disk(id, x, y, 0.5, s->mat.rho, -0.1 * (x - xc), 0.0);
+    }
+  }
+  s->mat.mu_p = sp.mu;
+  s->pressure = 0;
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode BuildPiston(const SceneParams &sp, Scene *s)
 {
   PetscFunctionBeginUser;
@@ -359,6 +392,7 @@ PetscErrorCode SceneRegisterAll()
   PetscCall(SceneRegister("shear", BuildShear));
   PetscCall(SceneRegister("gas", BuildGas));
   PetscCall(SceneRegister("piston", BuildPiston));
+  PetscCall(SceneRegister("clusters", BuildClusters));
   PetscFunctionReturn(0);
 }
 

@@ -182,6 +182,10 @@ PetscErrorCode Simulation::step()
   sweeps_total += last.solve.sweeps;
   sweeps_clip_total += last.solve.sweeps_clip;
   coarse_corrections_total += last.solve.coarse_corrections;
+  islands_solves += last.solve.islands_on ? 1 : 0;
+  islands_reused += last.solve.islands_reused ? 1 : 0;
+  time_islands += last.solve.time_islands;
+  row_updates_full += last.solve.row_updates_full > 0 ? last.solve.row_updates_full : last.solve.contact_updates;
   steps_done += 1;
   if (last.solve.status == SolveStatus::Diverged) n_diverged += 1;
   if (decomposer) {

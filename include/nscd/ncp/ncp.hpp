@@ -18,6 +18,7 @@
 #include <petscvec.h>
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -59,6 +60,12 @@ enum class MixedPhase : int { Start = 0, Inline = 1, End = 2 };
 // same value, but inlined into a sweep the compiler may fuse multiply-adds differently,
 // so iterates can differ in the last bits (like a change of compiler flags).
 enum class SweepKernel : int { Auto = 0, Branch = 1, Clip = 2 };
+// Islands of the contact graph (-cd_islands, impls/nlgs/islands.cpp): the connected
+// components of the bodies linked by candidate rows (walls and immobile bodies do not
+// link), each swept until it meets its share of the tolerance and then skipped. auto: on
+// when the largest island holds less than half of the rows (a dilute scene); on: always
+// (nlgs, natural-map test); off: never (the plain sweep, bitwise as before).
+enum class IslandsMode : int { Auto = 0, On = 1, Off = 2 };
 const char *to_string(SolveStatus s);
 // Why a solve stopped (KSPConvergedReason's convention: > 0 converged, < 0 not).
 enum class NcpReason : int {
@@ -98,6 +105,7 @@ struct SolverOptions {
   MixedPhase mixed_phase = MixedPhase::Start;
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
   SweepKernel kernel = SweepKernel::Auto;
+  IslandsMode islands = IslandsMode::Auto;
   std::uint64_t seed = 1;
   // -cd_coarse_slab H (> 0): the nlgs family's coarse correction along y: slabs of height H
   // moved as rigid bodies between two horizontal walls every coarse_interval sweeps
@@ -132,6 +140,16 @@ struct SolveStats {
   double contact_updates = 0; // sum over sweeps of owned contacts updated (all ranks)
   PetscInt sweeps_clip = 0;   // sweeps run with the clip kernel on this rank (SweepKernel)
   PetscInt coarse_corrections = 0; // coarse slab corrections applied (-cd_coarse_slab)
+  // Islands (-cd_islands, global figures; all 0 when they were not computed): whether the
+  // solve skipped converged islands, their number (islands with at least one row) and
+  // sizes in rows (1, 2-10, 11-100, > 100, the largest), and the row updates a plain sweep
+  // of every row would have made (sweeps x rows; contact_updates: the ones made).
+  bool islands_on = false;
+  double islands = 0, islands_1 = 0, islands_2_10 = 0, islands_11_100 = 0, islands_gt100 = 0, islands_largest = 0;
+  double islands_spanning = 0;  // islands with rows on more than one rank
+  double row_updates_full = 0;
+  double time_islands = 0;      // seconds finding the islands (or checking the cached ones)
+  bool islands_reused = false;  // the last solve's islands taken again (the same rows)
   NcpReason reason = NcpReason::Iterating;  // why the solve stopped (status: its summary)
 };
 
@@ -197,6 +215,10 @@ public:
   // The owned contact rows as rows of a distributed PETSc layout with block size 2
   // (Rn, Rt): particle-particle rows first, then wall rows. Rebuilt by assemble().
   PetscLayout layout = nullptr;
+  // The islands of the last nlgs solve and the rows they came from (-cd_islands,
+  // impls/nlgs/islands.cpp): kept with the problem so that a solve over the same rows (a
+  // reused candidate list) takes them again.
+  std::shared_ptr<void> islands_state;
 
   NcpProblem() = default;
   NcpProblem(const NcpProblem &) = delete;

@@ -75,6 +75,12 @@ public:
   PetscInt sweeps_total = 0, steps_done = 0;
   PetscInt sweeps_clip_total = 0;  // of sweeps_total, those with the clip kernel (rank 0's choice)
   PetscInt coarse_corrections_total = 0;  // coarse slab corrections (-cd_coarse_slab)
+  // Islands (-cd_islands): solves that skipped converged islands, and the row updates a
+  // sweep of every row would have made (contact_updates: the ones made).
+  PetscInt islands_solves = 0;
+  double row_updates_full = 0;
+  double time_islands = 0;        // finding the islands
+  PetscInt islands_reused = 0;    // solves that took the last solve's islands (same rows)
   PetscInt n_diverged = 0;
 
   PetscErrorCode setup();

@@ -432,6 +432,20 @@ struct Sweeper {
     if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
     PetscFunctionReturn(0);
   }
+  // The post-sweep of the islands' sweep (the non-colored branch of sweep()): the walls'
+  // sum, the boundary relaxation and the ghost update.
+  PetscErrorCode exchange_after()
+  {
+    PetscFunctionBeginUser;
+    if (size > 1) {
+      PetscCall(sync_walls(P));
+      if (P.exchanger) {
+        if (o.boundary_omega != 1.0) relax_boundary_rows(P.c->pp, P.body.data(), P.exchanger->boundary_rows(), o.boundary_omega);
+        PetscCall(P.exchanger->exchange(P));
+      }
+    }
+    PetscFunctionReturn(0);
+  }
   void draw_parallel()
   {
     for (auto &f : S.parallel) f = (double)(pick.next() >> 11) * 0x1.0p-53 < o.parallel_fraction;
@@ -493,6 +507,217 @@ NcpReason criteria_check(const SolverOptions &o, const double g[4], PetscInt it,
   return r;
 }
 
+// The islands' sweep (-cd_islands): the rows of the active chunks (an island's rows, in
+// pieces of at most block_size), each update as in sweep_impl; per island the sums of
+// |dR|^2 and |R|^2 of the sweep into d2, r2.
+struct IslandChunk {
+  PetscInt a, b, e;  // island, rows[b .. e)
+};
+
+// groups: ranges of chunks swept in the order given (the unit of the blocked order).
+template <int K, bool Rolling>
+void sweep_islands_impl(NcpProblem &P, const SolverOptions &o, const IslandSet &I, const std::vector<IslandChunk> &ch,
+                        const std::vector<std::pair<PetscInt, PetscInt>> &groups, double *d2, double *r2)
+{
+  ContactList &pp = P.c->pp, &pw = P.c->pw;
+  BodyRow *body = P.body.data();
+  const double mu = P.mu_p, mu_r = P.mu_r, om = o.omega;
+  const PetscInt npp = I.npp;
+  const PetscInt *rows = I.rows.data();
+  for (const auto &g : groups) for (PetscInt ci = g.first; ci < g.second; ++ci) {
+    const IslandChunk &c = ch[ci];
+    double sd = 0, sr = 0;
+    for (PetscInt q = c.b; q < c.e; ++q) {
+      const PetscInt m = rows[q];
+      double rn, rt, rn0, rt0;
+      if (m < npp) {
+        ContactRow &k = pp.row[m];
+        BodyRow &a = body[k.i], &b = body[k.j];
+        pp_local<K>(k, a, b, mu, om, rn, rt);
+        rn0 = k.rn; rt0 = k.rt;
+        pp_apply_t<K != 0>(k, a, b, rn - rn0, rt - rt0);
+        k.rn = rn; k.rt = rt;
+        if (Rolling) roll_update(pp, m, a, b, mu_r);
+      } else {
+        const PetscInt cw = m - npp;
+        ContactRow &k = pw.row[cw];
+        BodyRow &a = body[k.i];
+        pw_local<K>(k, a, P.wall[k.j], K != 0 ? pw.mu[cw] : 0.0, om, rn, rt);
+        rn0 = k.rn; rt0 = k.rt;
+        pw_apply_acc(P, k, a, rn - rn0, rt - rt0);
+        k.rn = rn; k.rt = rt;
+      }
+      const double dn = rn - rn0, dt = rt - rt0;
+      sd += dn * dn + dt * dt;
+      sr += rn * rn + rt * rt;
+    }
+    d2[c.a] += sd;
+    r2[c.a] += sr;
+  }
+}
+
+typedef void (*IslandSweepFn)(NcpProblem &, const SolverOptions &, const IslandSet &, const std::vector<IslandChunk> &,
+                              const std::vector<std::pair<PetscInt, PetscInt>> &, double *, double *);
+
+IslandSweepFn pick_island_sweep(bool friction, bool rolling, bool clip)
+{
+  if (!friction) return rolling ? sweep_islands_impl<0, true> : sweep_islands_impl<0, false>;
+  if (clip) return rolling ? sweep_islands_impl<2, true> : sweep_islands_impl<2, false>;
+  return rolling ? sweep_islands_impl<1, true> : sweep_islands_impl<1, false>;
+}
+
+// Share of the tolerance an island must meet to be skipped: its natural-map residual
+// F2_a <= kIslandShare tol^2 ||q||^2 n_a / N (and the same for Signorini's), so that
+// the skipped islands together stay below kIslandShare of the global test's budget.
+constexpr double kIslandShare = 0.5;
+// auto: islands on when the largest island holds less than this share of the rows.
+constexpr double kIslandAutoLargest = 0.5;
+
+void islands_stats(const IslandSet &I, bool on, SolveStats *st)
+{
+  st->islands_on = on;
+  st->islands = I.count; st->islands_1 = I.c1; st->islands_2_10 = I.c2_10; st->islands_11_100 = I.c11_100;
+  st->islands_gt100 = I.cgt100; st->islands_largest = I.largest; st->islands_spanning = I.spanning;
+}
+
+// The nlgs solve over islands (-cd_islands): every sweep visits the active islands only.
+// A lone row between free bodies (exact1) is solved exactly by its first update and then
+// skipped; any other island of this rank alone is skipped once a sweep changed its
+// impulses by less than tol relative to their size and its own residual meets its share
+// of the tolerance (checked then, with a back-off when it does not). At every check of
+// the global test (every -cd_check_interval sweeps, and as soon as no island is active on
+// any rank) the natural-map residual of every row is computed per island: the global
+// error decides the stop as in the plain loop, and every island, skipped or not, is set
+// active again unless it meets its share; an island that spans ranks is only skipped
+// there (all ranks see its summed residual, so they agree). Islands touching a wall free
+// along its axis are never skipped (the wall couples them all).
+PetscErrorCode solve_islands(NcpSolver Sv, NcpProblem &P, Sweeper &W, const IslandSet &I, double n_glob, SolveStats *st)
+{
+  PetscFunctionBeginUser;
+  const SolverOptions &o = W.o;
+  NcpConvergenceTest test(o, 10 * o.check_interval, o.min_sweeps);
+  const PetscInt na = I.size();
+  std::vector<char> active(na, 1);
+  std::vector<double> d2(na, 0.0), r2(na, 0.0), F2, S2;
+  // The residual sums of each island's rows (c4) while fresh: taken since its last sweep.
+  std::vector<double> c4(4 * (size_t)na, 0.0);
+  std::vector<char> fresh(na, 0);
+  std::vector<PetscInt> next_try(na, 0), backoff(na, 1), act;
+  // The sweep's units: chunks (an island's rows, at most B of them), grouped into runs of
+  // consecutive chunks of about B rows (order blocked: the groups in random order; random:
+  // every chunk its own group, in random order; fixed: one group).
+  std::vector<IslandChunk> chunks;
+  std::vector<std::pair<PetscInt, PetscInt>> groups;
+  const PetscInt B = o.order == SweepOrder::Fixed ? PETSC_MAX_INT : o.block_size;
+  auto rebuild = [&]() {
+    chunks.clear();
+    act.clear();
+    groups.clear();
+    PetscInt g0 = 0, in_group = 0;
+    for (PetscInt a = 0; a < na; ++a) {
+      if (!active[a]) continue;
+      act.push_back(a);
+      for (PetscInt b = I.start[a]; b < I.start[a + 1]; b += B) {
+        const PetscInt e = std::min(I.start[a + 1], b + B);
+        chunks.push_back({a, b, e});
+        in_group += e - b;
+        if (o.order == SweepOrder::Random || (o.order == SweepOrder::Blocked && in_group >= B)) {
+          groups.push_back({g0, (PetscInt)chunks.size()});
+          g0 = (PetscInt)chunks.size();
+          in_group = 0;
+        }
+      }
+    }
+    if (g0 < (PetscInt)chunks.size()) groups.push_back({g0, (PetscInt)chunks.size()});
+  };
+  rebuild();
+  const double budget = kIslandShare * o.tol * o.tol * P.q_norm2 / std::max(n_glob, 1.0);  // per row
+  const IslandSweepFn fn = pick_island_sweep(P.friction, P.rolling, W.clip);
+  const double tol2 = o.tol * o.tol;
+  double swept = 0;
+  NcpReason reason = NcpReason::DivergedMaxSweeps;
+  PetscInt it = 0;
+  for (it = 1; it <= o.max_sweeps; ++it) {
+    if (o.order != SweepOrder::Fixed) W.S.rng.shuffle(groups);
+    for (PetscInt a : act) d2[a] = r2[a] = 0;
+    const double t0 = MPI_Wtime();
+    fn(P, o, I, chunks, groups, d2.data(), r2.data());
+    st->time_sweeps += MPI_Wtime() - t0;
+    for (const IslandChunk &c : chunks) swept += (double)(c.e - c.b);
+    for (PetscInt a : act) fresh[a] = 0;
+    PetscCall(W.exchange_after());
+    const double t1 = MPI_Wtime();
+    // This rank's islands between checks.
+    bool changed = false;
+    for (PetscInt a : act) {
+      if (I.span[a] >= 0 || I.pinned[a]) continue;
+      if (I.exact1[a]) {
+        NcpIslandResidualLocal(P, I, a, &c4[4 * (size_t)a]);
+        fresh[a] = 1;
+        active[a] = 0;
+        changed = true;
+      } else if (it >= next_try[a] && d2[a] <= tol2 * r2[a]) {
+        double *l = &c4[4 * (size_t)a];
+        NcpIslandResidualLocal(P, I, a, l);
+        fresh[a] = 1;
+        if (l[0] <= budget * I.n_glob[a] && l[3] <= budget * I.n_glob[a]) {
+          active[a] = 0;
+          changed = true;
+        } else {
+          backoff[a] *= 2;
+          next_try[a] = it + backoff[a];
+        }
+      }
+    }
+    if (changed) rebuild();
+    int any = act.empty() ? 0 : 1, gany = any;
+    if (W.size > 1) PetscCallMPI(MPI_Allreduce(&any, &gany, 1, MPI_INT, MPI_MAX, P.comm));
+    NcpReason r = NcpReason::Iterating;
+    if (it % o.check_interval == 0 || it == o.max_sweeps || !gany) {
+      double g[4];
+      PetscCall(NcpIslandsResidual(P, I, c4, fresh, &F2, &S2, g));
+      set_errors(g[0], g[1], g[2], g[3], P.q_norm2, st);
+      r = test.check(it, st->error, st->error_signorini, false);
+      NcpMonitorInfo info;
+      info.sweep = it;
+      info.error = NcpConvergenceTest::value(st->error, st->error_signorini);
+      if (r == NcpReason::Iterating) {
+        for (PetscInt a = 0; a < na; ++a) {
+          const bool ok = !I.pinned[a] && F2[a] <= budget * I.n_glob[a] && S2[a] <= budget * I.n_glob[a];
+          active[a] = !ok;
+          next_try[a] = 0;
+          backoff[a] = 1;
+        }
+        rebuild();
+        any = act.empty() ? 0 : 1;
+        gany = any;
+        if (W.size > 1) PetscCallMPI(MPI_Allreduce(&any, &gany, 1, MPI_INT, MPI_MAX, P.comm));
+        if (!gany) {  // every island within its share but the sum above tol (rounding): sweep all
+          std::fill(active.begin(), active.end(), 1);
+          rebuild();
+        }
+      }
+      st->time_exchange += MPI_Wtime() - t1;
+      PetscCall(NcpSolverMonitor(Sv, info));
+    } else st->time_exchange += MPI_Wtime() - t1;
+    if (r != NcpReason::Iterating) {
+      reason = r;
+      break;
+    }
+  }
+  st->sweeps = std::min(it, o.max_sweeps);
+  st->sweeps_clip = W.clip ? st->sweeps : 0;
+  // The final error: the last check's, computed over every row (skipped or not) at the
+  // returned iterate (the loop ends after a check, or at max_sweeps, which is one).
+  double gs = swept;
+  if (W.size > 1) PetscCallMPI(MPI_Allreduce(&swept, &gs, 1, MPI_DOUBLE, MPI_SUM, P.comm));
+  st->contact_updates = gs;
+  st->row_updates_full = n_glob * (double)st->sweeps;
+  if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
+  NcpSetReason(st, reason);
+  PetscFunctionReturn(0);
+}
+
 // The nlgs family's solve: sweeps, exchange, the convergence test (natural-map error every
 // -cd_check_interval sweeps, or the thesis's criteria I/II after every sweep).
 PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
@@ -512,8 +737,30 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     NcpSetReason(st, NcpReason::ConvergedEmpty);
     PetscFunctionReturn(0);
   }
-  CoarseSlabs coarse;
   const bool use_coarse = o.coarse_slab > 0 && W.var == Variant::NLGS;
+  // Islands (-cd_islands): nlgs with the natural-map test and no coarse correction.
+  if (W.var == Variant::NLGS && o.islands != IslandsMode::Off) {
+    PetscCheck(o.islands != IslandsMode::On || (!track && !use_coarse), P.comm, PETSC_ERR_SUP,
+               "-cd_islands on: islands run with the natural-map test (-cd_convergence natural) and without -cd_coarse_slab");
+    if (!track && !use_coarse) {
+      if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
+      IslandsState &is = *static_cast<IslandsState *>(P.islands_state.get());
+      bool reuse = false;
+      const double ti = MPI_Wtime();
+      PetscCall(NcpIslandsCacheCheck(P, o.omega, &is.cache, &reuse));
+      IslandSet &I = is.set;
+      if (!reuse) PetscCall(NcpIslandsBuild(P, o.omega, &I));
+      st->time_islands = MPI_Wtime() - ti;
+      st->islands_reused = reuse;
+      const bool on = o.islands == IslandsMode::On || I.largest < kIslandAutoLargest * n_owned_glob;
+      islands_stats(I, on, st);
+      if (on) {
+        PetscCall(solve_islands(Sv, P, W, I, n_owned_glob, st));
+        PetscFunctionReturn(0);
+      }
+    }
+  }
+  CoarseSlabs coarse;
   if (use_coarse) {
     coarse.overlap_share = o.coarse_overlap;
     PetscCall(NcpCoarseSlabSetup(P, o.coarse_slab, o.coarse_rtol, &coarse));
@@ -557,6 +804,7 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
   }
   st->sweeps = std::min(it, o.max_sweeps);
   st->sweeps_clip = W.clip ? st->sweeps : 0;
+  st->row_updates_full = st->contact_updates;
   PetscCall(final_error(P, st));
   if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
   NcpSetReason(st, reason);
@@ -807,7 +1055,10 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   PetscCall(PetscOptionsEList("-nlgs_kernel", "Particle path: frictional contact kernel of the sweeps: with branches, branch-free (the same single-contact values), or auto: clip from 4096 contacts on", "NcpSolverSetFromOptions", kernels, 3, kernels[kern], &kern, &set));
   PetscCall(NscdOptionsInt("-block_size", "Particle path: contacts per block (order blocked)", "NcpSolverSetFromOptions", o.block_size, &o.block_size, &set));
   PetscCall(NscdOptionsInt("-solver_seed", "Particle path: seed of the random sweep order", "NcpSolverSetFromOptions", seed, &seed, &set));
+  PetscInt isl = (PetscInt)o.islands;
   if (var == Variant::NLGS) {
+    const char *islands[] = {"auto", "on", "off"};
+    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto: on when the largest island holds < 50% of the rows; on; off (the plain sweep)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
     PetscCall(NscdOptionsReal("-coarse_slab", "Particle path, nlgs: coarse correction along y every -coarse_interval sweeps, slabs of this height moved as rigid bodies between the horizontal walls (0: off, the thesis's solver)", "NcpSolverSetFromOptions", o.coarse_slab, &o.coarse_slab, &set));
     PetscCall(NscdOptionsInt("-coarse_interval", "Particle path, nlgs: sweeps between coarse slab corrections", "NcpSolverSetFromOptions", o.coarse_interval, &o.coarse_interval, &set));
     PetscCall(NscdOptionsReal("-coarse_rtol", "Particle path, nlgs: the coarse slab corrections of a solve stop once one changes no interface by more than this share of the larger wall's total normal impulse", "NcpSolverSetFromOptions", o.coarse_rtol, &o.coarse_rtol, &set));
@@ -823,6 +1074,7 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   o.order = (SweepOrder)ord;
   o.mixed_phase = (MixedPhase)phase;
   o.kernel = (SweepKernel)kern;
+  o.islands = (IslandsMode)isl;
   o.seed = (std::uint64_t)seed;
   PetscCheck(o.omega >= 0 && o.omega < 2, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%somega %g must lie in [0, 2) (0: the type's default)", Sv->prefix.c_str(), o.omega);
   PetscCheck(o.boundary_omega >= 0 && o.boundary_omega <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sboundary_omega %g must lie in [0, 1] (0: automatic)", Sv->prefix.c_str(), o.boundary_omega);
