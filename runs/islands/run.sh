@@ -4,7 +4,9 @@
 # ranks, for the gas at 10^4 and 10^5 disks and a dense packing of 4000 disks. Writes
 # results.csv here (one row per run) and prints the ratios per round (summary.py).
 #
-#   runs/islands/run.sh            # REPS=2 rounds; ~5 minutes on this machine
+#   runs/islands/run.sh            # REPS=2 rounds; ~5 minutes on a quiet machine
+#   REPS=3 NPS="1" GAS4_STEPS=50 GAS5_STEPS=20 PACK_STEPS=20 runs/islands/run.sh   # the round of docs/performance.md
+# (TIMEOUT: seconds per run, 900; a run that takes longer is reported as failed)
 #
 # Every process runs under nice 19 (a shared 2-core machine); the rounds interleave the
 # variants (rotated order) so that a slow period hits all variants of a configuration;
@@ -17,26 +19,28 @@ set -uo pipefail
 cd "$(dirname "$0")"
 NEW=${NEW:-../../build/nscd-sim}
 REPS=${REPS:-2}
+NPS=${NPS:-"1 2"}
+TIMEOUT=${TIMEOUT:-900}
 OUT=${OUT:-results.csv}
 T=$(mktemp -d)
 PACK=${PACK:-/tmp/nscd-islands-pk4000.h5}
 [ -f "$PACK" ] || nice -n 19 "$NEW" -cd_scene packing -cd_n 4000 -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 CONFIGS=(
-  "gas1e4|100|-cd_scene gas -cd_n 10000"
-  "gas1e5|50|-cd_scene gas -cd_n 100000"
-  "packing4000|50|-cd_scene packing -cd_n 4000 -cd_load $PACK"
+  "gas1e4|${GAS4_STEPS:-100}|-cd_scene gas -cd_n 10000"
+  "gas1e5|${GAS5_STEPS:-50}|-cd_scene gas -cd_n 100000"
+  "packing4000|${PACK_STEPS:-50}|-cd_scene packing -cd_n 4000 -cd_load $PACK"
 )
 VARIANTS=(off auto on)
 echo "round,config,ranks,variant,git_rev,steps,rows,time_per_step,solve_per_step,sweeps_per_step,updates_per_step,full_updates_per_step,saved_fraction,islands,largest,size_1,size_2_10,size_11_100,size_gt100,spanning,on_last,solves_reusing,time_islands_per_step,error_last,not_converged,load1" > "$OUT"
 for r in $(seq 1 "$REPS"); do
   for cfg in "${CONFIGS[@]}"; do
     IFS='|' read -r name steps args <<< "$cfg"
-    for np in 1 2; do
+    for np in $NPS; do
       ord=("${VARIANTS[@]:$((r % 3))}" "${VARIANTS[@]:0:$((r % 3))}")
       for v in "${ord[@]}"; do
         load=$(cut -d' ' -f1 /proc/loadavg)
-        nice -n 19 mpiexec -n $np --oversubscribe "$NEW" $args -cd_steps "$steps" -cd_lb_threshold -1 -cd_quiet -cd_islands $v \
+        nice -n 19 timeout $TIMEOUT mpiexec -n $np --oversubscribe "$NEW" $args -cd_steps "$steps" -cd_lb_threshold -1 -cd_quiet -cd_islands $v \
           -cd_summary "$T/s.json" > "$T/log" 2>&1 || { echo "run failed: $v $name np$np"; continue; }
         /usr/bin/python3 - "$T/s.json" "$r,$name,$np,$v" "$load" >> "$OUT" <<'PY'
 import json, sys

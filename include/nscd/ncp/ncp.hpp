@@ -64,7 +64,10 @@ enum class SweepKernel : int { Auto = 0, Branch = 1, Clip = 2 };
 // components of the bodies linked by candidate rows (walls and immobile bodies do not
 // link), each swept until it meets its share of the tolerance and then skipped. auto: on
 // when the largest island holds less than half of the rows (a dilute scene); on: always
-// (nlgs, natural-map test); off: never (the plain sweep, bitwise as before).
+// (nlgs, natural-map test); off: never (the plain sweep, bitwise as before). Default off:
+// auto also switches them on in the compression of a packing's preparation (a dilute gas
+// at first), which changes the prepared packings that tests and studies are pinned to;
+// that change was not validated in this round (docs/performance.md, "Islands").
 enum class IslandsMode : int { Auto = 0, On = 1, Off = 2 };
 const char *to_string(SolveStatus s);
 // Why a solve stopped (KSPConvergedReason's convention: > 0 converged, < 0 not).
@@ -105,7 +108,7 @@ struct SolverOptions {
   MixedPhase mixed_phase = MixedPhase::Start;
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
   SweepKernel kernel = SweepKernel::Auto;
-  IslandsMode islands = IslandsMode::Auto;
+  IslandsMode islands = IslandsMode::Off;
   std::uint64_t seed = 1;
   // -cd_coarse_slab H (> 0): the nlgs family's coarse correction along y: slabs of height H
   // moved as rigid bodies between two horizontal walls every coarse_interval sweeps

@@ -116,7 +116,7 @@ PetscErrorCode NcpIslandsCacheCheck(NcpProblem &P, double omega, IslandCache *c,
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, IslandSet *I)
+PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, const IslandCache &cache, IslandSet *I)
 {
   PetscMPIInt size, rank;
   PetscFunctionBeginUser;
@@ -150,15 +150,23 @@ PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, IslandSet *I)
       tb.push_back(b);
     }
   };
+  // The rows' bodies as a compact array (i, j per pp row, then i per pw row): the cache's
+  // copy when it holds these rows, else a new one.
+  std::vector<std::int32_t> own_ij;
+  const bool cached = cache.valid && cache.npp_all == npp_all && cache.npw == npw && (PetscInt)cache.ij.size() == 2 * npp_all + npw;
+  if (!cached) {
+    own_ij.resize(2 * (size_t)npp_all + npw);
+    for (PetscInt k = 0; k < npp_all; ++k) { own_ij[2 * k] = pp.row[k].i; own_ij[2 * k + 1] = pp.row[k].j; }
+    for (PetscInt k = 0; k < npw; ++k) own_ij[2 * npp_all + k] = pw.row[k].i;
+  }
+  const std::int32_t *ij = cached ? cache.ij.data() : own_ij.data();
+  const std::int32_t *iw = ij + 2 * npp_all;  // pw rows' bodies
   for (PetscInt k = 0; k < npp_all; ++k) {
-    const ContactRow &r = pp.row[k];
-    touch(r.i, keys ? (PetscInt)(std::uint32_t)(pp.key[k] >> 32) : r.i);
-    touch(r.j, keys ? (PetscInt)(std::uint32_t)(pp.key[k] & 0xffffffffu) : r.j);
+    const PetscInt bi = ij[2 * k], bj = ij[2 * k + 1];
+    touch(bi, keys ? (PetscInt)(std::uint32_t)(pp.key[k] >> 32) : bi);
+    touch(bj, keys ? (PetscInt)(std::uint32_t)(pp.key[k] & 0xffffffffu) : bj);
   }
-  for (PetscInt k = 0; k < npw; ++k) {
-    const ContactRow &r = pw.row[k];
-    touch(r.i, keys ? (PetscInt)(std::uint32_t)(pw.key[k] >> 32) : r.i);
-  }
+  for (PetscInt k = 0; k < npw; ++k) touch(iw[k], keys ? (PetscInt)(std::uint32_t)(pw.key[k] >> 32) : iw[k]);
   struct Reset {  // the work arrays back to their defaults on the touched bodies
     std::vector<PetscInt> &tb;
     ~Reset()
@@ -180,8 +188,8 @@ PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, IslandSet *I)
     else par[a] = b;
   };
   for (PetscInt k = 0; k < npp_all; ++k) {
-    const ContactRow &r = pp.row[k];
-    if (mob[r.i] && mob[r.j]) unite(r.i, r.j);
+    const PetscInt bi = ij[2 * k], bj = ij[2 * k + 1];
+    if (mob[bi] && mob[bj]) unite(bi, bj);
   }
   // Local label of each root: the smallest global id of its bodies.
   for (PetscInt b : tb) {
@@ -236,21 +244,21 @@ PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, IslandSet *I)
   I->nspan = (PetscInt)span_roots.size();
   // Rows per root (owned and foreign pp rows, owned pw rows): a lone row is exact only alone.
   for (PetscInt k = 0; k < npp_all; ++k) {
-    const ContactRow &r = pp.row[k];
-    if (mob[r.i]) rows_at[find(r.i)] += 1;
-    else if (mob[r.j]) rows_at[find(r.j)] += 1;
+    const PetscInt bi = ij[2 * k], bj = ij[2 * k + 1];
+    if (mob[bi]) rows_at[find(bi)] += 1;
+    else if (mob[bj]) rows_at[find(bj)] += 1;
   }
   for (PetscInt k = 0; k < npw; ++k)
-    if (mob[pw.row[k].i]) rows_at[find(pw.row[k].i)] += 1;
+    if (mob[iw[k]]) rows_at[find(iw[k])] += 1;
   // Islands in the order of their first owned row.
   const PetscInt nrows = npp + npw;
   std::vector<PetscInt> isl(nrows, -1);
   std::vector<PetscInt> root_of;  // island -> root body (-1: a row of no mobile body)
   for (PetscInt m = 0; m < nrows; ++m) {
-    const ContactRow &r = m < npp ? pp.row[m] : pw.row[m - npp];
+    const PetscInt bi = m < npp ? ij[2 * m] : iw[m - npp], bj = m < npp ? ij[2 * m + 1] : -1;
     PetscInt root = -1;
-    if (mob[r.i]) root = find(r.i);
-    else if (m < npp && mob[r.j]) root = find(r.j);
+    if (mob[bi]) root = find(bi);
+    else if (bj >= 0 && mob[bj]) root = find(bj);
     if (root < 0) {
       isl[m] = (PetscInt)root_of.size();
       root_of.push_back(-1);

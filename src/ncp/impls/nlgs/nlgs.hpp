@@ -79,7 +79,7 @@ struct IslandsState {
 };
 // Collective: the islands of P's current rows (O(rows + bodies) and two gathers of the
 // boundary bodies' labels). omega, rolling: whether one update solves a lone row exactly.
-PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, IslandSet *I);
+PetscErrorCode NcpIslandsBuild(NcpProblem &P, double omega, const IslandCache &cache, IslandSet *I);
 // The natural-map residual of every island's owned rows at the current iterate: its sums
 // (F2, R2, u2, S2 as NcpProblem::residual) per island in c4[4 a ..] (this rank's part),
 // computed for the islands not fresh (an island is fresh while nothing changed since its

@@ -749,7 +749,7 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
       const double ti = MPI_Wtime();
       PetscCall(NcpIslandsCacheCheck(P, o.omega, &is.cache, &reuse));
       IslandSet &I = is.set;
-      if (!reuse) PetscCall(NcpIslandsBuild(P, o.omega, &I));
+      if (!reuse) PetscCall(NcpIslandsBuild(P, o.omega, is.cache, &I));
       st->time_islands = MPI_Wtime() - ti;
       st->islands_reused = reuse;
       const bool on = o.islands == IslandsMode::On || I.largest < kIslandAutoLargest * n_owned_glob;
@@ -1058,7 +1058,7 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   PetscInt isl = (PetscInt)o.islands;
   if (var == Variant::NLGS) {
     const char *islands[] = {"auto", "on", "off"};
-    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto: on when the largest island holds < 50% of the rows; on; off (the plain sweep)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
+    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto: on when the largest island holds < 50% of the rows (dilute scenes: the gas); on; off (the plain sweep; the default)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
     PetscCall(NscdOptionsReal("-coarse_slab", "Particle path, nlgs: coarse correction along y every -coarse_interval sweeps, slabs of this height moved as rigid bodies between the horizontal walls (0: off, the thesis's solver)", "NcpSolverSetFromOptions", o.coarse_slab, &o.coarse_slab, &set));
     PetscCall(NscdOptionsInt("-coarse_interval", "Particle path, nlgs: sweeps between coarse slab corrections", "NcpSolverSetFromOptions", o.coarse_interval, &o.coarse_interval, &set));
     PetscCall(NscdOptionsReal("-coarse_rtol", "Particle path, nlgs: the coarse slab corrections of a solve stop once one changes no interface by more than this share of the larger wall's total normal impulse", "NcpSolverSetFromOptions", o.coarse_rtol, &o.coarse_rtol, &set));
