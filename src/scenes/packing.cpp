@@ -161,7 +161,6 @@ struct Split {
   int size = 1, rank = 0;
   bool on = false;                 // false: every rank computes every disk (identical)
   PetscInt lo = 0, hi = 0, band = 0, ghost = 0;
-  PetscInt row_lo = 0, row_hi = 0; // own cell rows (pair building)
   std::vector<int> cnt, off;       // every rank's [lo, hi), for the gathers
 };
 
@@ -235,8 +234,6 @@ struct PairList {
         sp.band = rs(row_lo + 1) - sp.lo;
         sp.ghost = sp.rank + 1 < sp.size ? rs(row_hi + 1) - sp.hi : 0;
       }
-      sp.row_lo = row_lo;
-      sp.row_hi = row_hi;
     }
     a.clear();
     b.clear();

@@ -432,7 +432,7 @@ struct Sweeper {
     if (var == Variant::Colored) PetscCall(rank_colors(P, &my_color, &ncolors));
     PetscFunctionReturn(0);
   }
-  // The post-sweep of the islands' sweep (the non-colored branch of sweep()): the walls'
+  // The post-sweep of a non-colored sweep (sweep() and the islands' sweep): the walls'
   // sum, the boundary relaxation and the ghost update.
   PetscErrorCode exchange_after()
   {
@@ -469,13 +469,7 @@ struct Sweeper {
       if (var == Variant::Mixed && o.mixed_redraw && it > 1) draw_parallel();
       fn(P, o, var, S, acc);
       *t_sweep += MPI_Wtime() - t0;
-      if (size > 1) {
-        PetscCall(sync_walls(P));
-        if (P.exchanger) {
-          if (o.boundary_omega != 1.0) relax_boundary_rows(P.c->pp, P.body.data(), P.exchanger->boundary_rows(), o.boundary_omega);
-          PetscCall(P.exchanger->exchange(P));
-        }
-      }
+      PetscCall(exchange_after());
     }
     PetscFunctionReturn(0);
   }
