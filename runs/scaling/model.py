@@ -408,6 +408,24 @@ def main():
                     "predicted_sf_s": "%.6f" % Tfs, "rel_error_sf": "%.4f" % (Tfs / float(r["time_solve"]) - 1),
                     "lockstep_s": "%.3e" % run["lockstep_s"] if run else "",
                     "pred_compute_s": "%.6f" % comp, "pred_messages_s": "%.6f" % msg, "pred_reductions_s": "%.6f" % red, "measured_sweeps_max_s": ""})
+    # The scene-calibrated variant: t_update of the bench scaled by the scene's own cost per
+    # update, k = measured / predicted compute of its 1-rank runs (median; the force of the
+    # 1-rank run has no messages). The bench's tiled packing and a scene's rows differ in
+    # cost (the overall case's rows: 14.2 ns in the run against the bench's 13.0), a
+    # difference the bench alone cannot see; the 1-rank runs then no longer validate
+    # anything, the 2-rank ones still do (their partition, messages and balance).
+    kcal = {}
+    for v in val:
+        base = "step_force" if v["kind"] == "step" else v["kind"]
+        if int(v["ranks"]) == 1 and v["kind"] != "step":
+            kcal.setdefault((base, v["system"]), []).append(float(v["measured_s"]) / float(v["pred_compute_s"]))
+    for v in val:
+        base = "step_force" if v["kind"] == "step" else v["kind"]
+        k = st.median(kcal.get((base, v["system"]), [1.0]))
+        pc = float(v["predicted_sf_s"]) + float(v["pred_compute_s"]) * (k - 1)
+        v["calibration_k"] = "%.4f" % k
+        v["predicted_cal_s"] = "%.6f" % pc
+        v["rel_error_cal"] = "%.4f" % (pc / float(v["measured_s"]) - 1)
     if val:
         with open(P("model_validation.csv"), "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(val[0].keys()))
@@ -429,7 +447,10 @@ def main():
                          "err_pingpong_vs_median": "%.4f" % st.median(e), "err_pingpong_vs_min": "%.4f" % (pmin / min(m) - 1),
                          "err_lockstep_median": "%.4f" % st.median(e2), "err_lockstep_min": "%.4f" % min(e2, key=abs), "err_lockstep_max": "%.4f" % max(e2, key=abs),
                          "predicted_sf_s": "%.5f" % float(sel[m.index(min(m))]["predicted_sf_s"]),
-                         "err_sf_vs_median": "%.4f" % st.median(e3), "err_sf_vs_min": "%.4f" % (float(sel[m.index(min(m))]["predicted_sf_s"]) / min(m) - 1)})
+                         "err_sf_vs_median": "%.4f" % st.median(e3), "err_sf_vs_min": "%.4f" % (float(sel[m.index(min(m))]["predicted_sf_s"]) / min(m) - 1),
+                         "calibration_k": sel[0]["calibration_k"],
+                         "err_cal_vs_median": "%.4f" % st.median(float(v["rel_error_cal"]) for v in sel),
+                         "err_cal_vs_min": "%.4f" % (float(sel[m.index(min(m))]["predicted_cal_s"]) / min(m) - 1)})
             print("  %-10s %-14s N=%s %-6s: ping-pong alpha %+.1f%% of the median (%+.1f%% of the fastest run); lockstep of each run: median %+.1f%% (%+.1f%% .. %+.1f%%); PetscSF-priced messages %+.1f%% of the median; %d runs" % (
                 k[0], k[1], k[2], k[3], 100 * st.median(e), 100 * (pmin / min(m) - 1), 100 * st.median(e2), 100 * min(e2), 100 * max(e2), 100 * st.median(e3), len(e)))
         with open(P("model_validation_summary.csv"), "w", newline="") as f:

@@ -60,15 +60,16 @@ Hid make_group(hid_t parent, const std::string &name)
              "create group " + name);
 }
 
-// A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
-void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n, hsize_t cols)
+// The dataset `name` of shape (n) (cols = 0) or (n, cols): created (the first pass of a
+// pending write allocates its space at once), or opened in the second pass, which writes
+// the data. *write_now: whether the data are to be written now.
+Hid create_ds(hid_t g, const char *name, hid_t type, hsize_t n, hsize_t cols, bool *write_now)
 {
   if (g_pending && g_pending->fill) {  // the second pass: the dataset exists, allocated
-    if (!(n > 0 && data)) return;
-    Hid ds(H5Dopen2(g, name, H5P_DEFAULT), std::string("open dataset ") + name);
-    check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
-    return;
+    *write_now = true;
+    return Hid(H5Dopen2(g, name, H5P_DEFAULT), std::string("open dataset ") + name);
   }
+  *write_now = !g_pending;  // the first pass: the data come in the second
   hsize_t dims[2] = {n, cols};
   Hid space(H5Screate_simple(cols ? 2 : 1, dims, nullptr), "create dataspace");
   Hid dcpl(H5Pcreate(H5P_DATASET_CREATE), "create a dataset property list");
@@ -76,10 +77,26 @@ void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n
     check(H5Pset_alloc_time(dcpl, H5D_ALLOC_TIME_EARLY), "set the allocation time");
     check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "set the fill time");
   }
-  Hid ds(H5Dcreate2(g, name, type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT),
-         std::string("create dataset ") + name);
-  if (!(n > 0 && data)) return;
-  if (g_pending) return;  // the first pass: the data comes in the second
+  return Hid(H5Dcreate2(g, name, type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), std::string("create dataset ") + name);
+}
+
+// Rows k0 .. k1 - 1 of dataset ds (width cols, or 1) from contiguous buf.
+void write_rows(hid_t ds, hid_t type, hsize_t k0, hsize_t k1, hsize_t cols, const void *buf)
+{
+  const int rank = cols ? 2 : 1;
+  const hsize_t start[2] = {k0, 0}, count[2] = {k1 - k0, cols};
+  Hid file_space(H5Dget_space(ds), "get dataspace");
+  check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr), "select rows");
+  Hid mem_space(H5Screate_simple(rank, count, nullptr), "create dataspace");
+  check(H5Dwrite(ds, type, mem_space, file_space, H5P_DEFAULT, buf), "write rows");
+}
+
+// A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
+void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n, hsize_t cols)
+{
+  bool now = false;
+  Hid ds = create_ds(g, name, type, n, cols, &now);
+  if (!now || !(n > 0 && data)) return;
   check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), std::string("write ") + name);
 }
 void write_ds(hid_t g, const char *name, const std::vector<double> &v, hsize_t cols)

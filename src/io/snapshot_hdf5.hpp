@@ -99,6 +99,29 @@ extern PendingWrites *g_pending;  // rank 0, set while append_group builds a sna
 // A dataset of shape (n) (cols = 0) or (n, cols) written from contiguous data.
 void write_ds(hid_t g, const char *name, hid_t type, const void *data, hsize_t n, hsize_t cols = 0);
 void write_ds(hid_t g, const char *name, const std::vector<double> &v, hsize_t cols = 0);
+
+// The same dataset written in blocks of rows through one small buffer, for the large
+// per-particle and per-contact datasets (no array of the whole dataset is ever built):
+// fill(k0, k1, buf) writes rows k0 .. k1 - 1 (width = cols, or 1) into buf, zeroed before
+// each call. In the first pass of a pending write only the dataset is created: fill is
+// not called then.
+Hid create_ds(hid_t g, const char *name, hid_t type, hsize_t n, hsize_t cols, bool *write_now);
+void write_rows(hid_t ds, hid_t type, hsize_t k0, hsize_t k1, hsize_t cols, const void *buf);
+template <class T, class Fill>
+void write_ds_blocks(hid_t g, const char *name, hid_t type, hsize_t n, hsize_t cols, Fill &&fill)
+{
+  bool now = false;
+  Hid ds = create_ds(g, name, type, n, cols, &now);
+  if (!now || n == 0) return;
+  const hsize_t w = cols ? cols : 1, block = std::min<hsize_t>(n, (hsize_t)1 << 15);
+  std::vector<T> buf((size_t)(block * w));
+  for (hsize_t k0 = 0; k0 < n; k0 += block) {
+    const hsize_t k1 = std::min(n, k0 + block);
+    std::fill(buf.begin(), buf.end(), T());
+    fill((size_t)k0, (size_t)k1, buf.data());
+    write_rows(ds, type, k0, k1, cols, buf.data());
+  }
+}
 void write_attr(hid_t obj, const char *name, hid_t type, const void *data, hsize_t n);
 void write_attr(hid_t obj, const char *name, double v);
 void write_attr_i(hid_t obj, const char *name, std::int64_t v);
@@ -155,6 +178,23 @@ PetscErrorCode gatherv(const std::vector<T> &local, MPI_Datatype type, MPI_Comm 
   }
   PetscCallMPI(MPI_Gatherv(local.data(), n, type, rank == 0 ? all->data() : nullptr,
                            counts.data(), displs.data(), type, 0, comm));
+  PetscFunctionReturn(0);
+}
+// The same, consuming `local` (left empty): on one rank it is moved, not copied, and on
+// more it is freed at once, so rank 0 never holds a local and a gathered copy of more
+// than one array (at 10^6 disks on one rank the copies were ~0.4 GB).
+template <class T>
+PetscErrorCode gatherv_consume(std::vector<T> &local, MPI_Datatype type, MPI_Comm comm, int rank, std::vector<T> *all)
+{
+  PetscMPIInt size;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  if (size == 1) {
+    all->swap(local);
+  } else {
+    PetscCall(gatherv(local, type, comm, rank, all));
+  }
+  std::vector<T>().swap(local);
   PetscFunctionReturn(0);
 }
 

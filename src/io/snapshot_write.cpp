@@ -100,57 +100,56 @@ void write_group(hid_t file, const std::string &gname, const Scene &s, const std
   write_attr(g, "gravity", H5T_NATIVE_DOUBLE, grav, 2);
   write_attr(g, "scene", s.name);
 
-  // particles, by global id
+  // particles, by global id; every dataset written in blocks of rows (write_ds_blocks)
   {
     const std::vector<size_t> o =
         sorted_order(n, [&](size_t a, size_t b) { return prec[a * P_N + P_ID] < prec[b * P_N + P_ID]; });
-    std::vector<std::int64_t> id(n);
-    for (size_t k = 0; k < n; ++k) id[k] = (std::int64_t)prec[o[k] * P_N + P_ID];
     Hid pg = make_group(g, "particles");
-    write_ds(pg, "id", H5T_NATIVE_INT64, id.data(), n);
+    write_ds_blocks<std::int64_t>(pg, "id", H5T_NATIVE_INT64, n, 0, [&](size_t k0, size_t k1, std::int64_t *v) {
+      for (size_t k = k0; k < k1; ++k) v[k - k0] = (std::int64_t)prec[o[k] * P_N + P_ID];
+    });
     // One dataset per entry of the particle table (scene.hpp); vectors have a zero z.
     for (const auto &ds : particle_datasets()) {
       const int cols = ds.second;
-      std::vector<double> a(cols * n, 0.0);
-      for (int f = 0; f < kParticleFieldCount; ++f) {
-        const ParticleField &pf = kParticleFields[f];
-        if (!(pf.sync & kSyncSnapshot) || ds.first != pf.dataset) continue;
-        const int c = pf.component >= 0 ? pf.component : 0;
-        for (size_t k = 0; k < n; ++k) a[cols * k + c] = prec[o[k] * P_N + 1 + f];
-      }
-      if (cols == 1) write_ds(pg, ds.first.c_str(), a);
-      else write_ds(pg, ds.first.c_str(), a, cols);
+      write_ds_blocks<double>(pg, ds.first.c_str(), H5T_NATIVE_DOUBLE, n, cols == 1 ? 0 : cols,
+                              [&](size_t k0, size_t k1, double *a) {
+                                for (int f = 0; f < kParticleFieldCount; ++f) {
+                                  const ParticleField &pf = kParticleFields[f];
+                                  if (!(pf.sync & kSyncSnapshot) || ds.first != pf.dataset) continue;
+                                  const int c = pf.component >= 0 ? pf.component : 0;
+                                  for (size_t k = k0; k < k1; ++k) a[cols * (k - k0) + c] = prec[o[k] * P_N + 1 + f];
+                                }
+                              });
     }
-    std::vector<std::int32_t> vertex(n);  // the Polyvertex connectivity (XDMF needs it for cells)
-    std::iota(vertex.begin(), vertex.end(), 0);
-    write_ds(pg, "vertex", H5T_NATIVE_INT32, vertex.data(), n);
+    // the Polyvertex connectivity (XDMF needs it for cells)
+    write_ds_blocks<std::int32_t>(pg, "vertex", H5T_NATIVE_INT32, n, 0, [](size_t k0, size_t k1, std::int32_t *v) {
+      for (size_t k = k0; k < k1; ++k) v[k - k0] = (std::int32_t)k;
+    });
   }
 
-  // contacts, by key: one dataset at a time through one buffer (a snapshot of 10^6 disks
-  // has ~2.2 10^6 contacts: all the datasets at once were ~360 MB on rank 0)
+  // contacts, by key: every dataset written in blocks of rows (a snapshot of 10^6 disks
+  // has ~10^6 contacts: all the datasets at once were ~360 MB on rank 0)
   std::vector<double> wall_force(2 * nw, 0.0);
   {
     const std::vector<size_t> o = sorted_order(m, [&](size_t a, size_t b) { return ckey[a] < ckey[b]; });
     const double inv_dt = s.dt > 0 ? 1.0 / s.dt : 0.0;
     Hid cg = make_group(g, "contacts");
-    {
-      std::vector<std::uint64_t> key(m);
-      for (size_t k = 0; k < m; ++k) key[k] = ckey[o[k]];
-      write_ds(cg, "key", H5T_NATIVE_UINT64, key.data(), m);
-    }
-    {
-      std::vector<std::int32_t> iv(2 * m);
-      for (size_t k = 0; k < m; ++k) iv[k] = (std::int32_t)crec[o[k] * C_N + C_WALL];
-      write_ds(cg, "wall", H5T_NATIVE_INT32, iv.data(), m);
-      for (size_t k = 0; k < 2 * m; ++k) iv[k] = (std::int32_t)k;
-      write_ds(cg, "connectivity", H5T_NATIVE_INT32, iv.data(), m, 2);
-    }
-    std::vector<double> buf;
-    // A dataset of `per` values from each sorted record, `cols` columns (0: a vector).
+    write_ds_blocks<std::uint64_t>(cg, "key", H5T_NATIVE_UINT64, m, 0, [&](size_t k0, size_t k1, std::uint64_t *v) {
+      for (size_t k = k0; k < k1; ++k) v[k - k0] = ckey[o[k]];
+    });
+    write_ds_blocks<std::int32_t>(cg, "wall", H5T_NATIVE_INT32, m, 0, [&](size_t k0, size_t k1, std::int32_t *v) {
+      for (size_t k = k0; k < k1; ++k) v[k - k0] = (std::int32_t)crec[o[k] * C_N + C_WALL];
+    });
+    write_ds_blocks<std::int32_t>(cg, "connectivity", H5T_NATIVE_INT32, m, 2, [](size_t k0, size_t k1, std::int32_t *v) {
+      for (size_t k = 2 * k0; k < 2 * k1; ++k) v[k - 2 * k0] = (std::int32_t)k;
+    });
+    // A dataset of `per` values from each sorted record: rows of `cols` columns (0: one
+    // value per contact; "points" has two rows of 3 per contact, the segment's ends).
     auto put = [&](const char *name, int per, hsize_t cols, auto &&fill) {
-      buf.assign((size_t)per * m, 0.0);
-      for (size_t k = 0; k < m; ++k) fill(&crec[o[k] * C_N], &buf[(size_t)per * k]);
-      write_ds(cg, name, buf, cols);
+      const hsize_t rows = cols ? (hsize_t)m * per / cols : (hsize_t)m, rows_per = cols ? per / cols : 1;
+      write_ds_blocks<double>(cg, name, H5T_NATIVE_DOUBLE, rows, cols, [&](size_t r0, size_t r1, double *v) {
+        for (size_t k = r0 / rows_per; k < r1 / rows_per; ++k) fill(&crec[o[k] * C_N], v + (size_t)per * (k - r0 / rows_per));
+      });
     };
     // two 3-vectors per contact (the segment's ends): 2 m x 3
     put("points", 6, 3, [](const double *q, double *v) { v[0] = q[C_AX]; v[1] = q[C_AY]; v[3] = q[C_BX]; v[4] = q[C_BY]; });
@@ -295,13 +294,10 @@ PetscErrorCode SnapshotWriter::write(const Scene &s, const Contacts &c, MPI_Comm
 
   std::vector<double> pall, call;
   std::vector<std::uint64_t> kall;
-  PetscCall(gatherv(prec, MPI_DOUBLE, comm, rank_, &pall));
-  PetscCall(gatherv(crec, MPI_DOUBLE, comm, rank_, &call));
-  PetscCall(gatherv(ckey, MPI_UINT64_T, comm, rank_, &kall));
-  // The local records are in the gathered ones now (rank 0 holds both otherwise).
-  std::vector<double>().swap(prec);
-  std::vector<double>().swap(crec);
-  std::vector<std::uint64_t>().swap(ckey);
+  // Each local record array is freed (on one rank moved) as soon as it is gathered.
+  PetscCall(gatherv_consume(prec, MPI_DOUBLE, comm, rank_, &pall));
+  PetscCall(gatherv_consume(crec, MPI_DOUBLE, comm, rank_, &call));
+  PetscCall(gatherv_consume(ckey, MPI_UINT64_T, comm, rank_, &kall));
   // The restart state of every rank (snapshot_restart.cpp).
   RestartGathered rg;
   if (rs) PetscCall(gather_restart(*rs, p.n_native, pall, comm, rank_, &rg));
