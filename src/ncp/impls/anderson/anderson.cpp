@@ -19,7 +19,11 @@
 // sweeps per iteration) until one's best error is 10 times below the other's: the loser
 // is dropped (a lost plain iterate only ends the race: the next stagnant window starts
 // another one; a lost accelerated iterate leaves the plain one for the rest of the
-// solve). The first to reach the tolerance ends the solve. A 10-fold lead, not the
+// solve). A race still undecided after max(100, 25 m) sweeps of each (both iterates
+// stalled alike: the race doubled the cost of every sweep, and an accelerated sweep costs
+// several plain ones in 2D) keeps the plain iterate, unless the accelerated one is ahead,
+// which then starts its next race only after a window twice as long. The first to reach
+// the tolerance ends the solve. A 10-fold lead, not the
 // progress over one window, decides: plain sweeps from a fresh start gain quickly
 // before their slow rate shows (boxes stack, jacobi, 3 ranks: x 0.73 in 500 plain
 // sweeps against x 0.82 in the stagnant accelerated window, and hundreds of times
@@ -274,6 +278,8 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   PetscInt phase_start = 0;     // A's sweep count at the start of its current window
   double phase_best = std::numeric_limits<double>::infinity();
   PetscInt races = 0, aa_off_sweep = -1;
+  PetscInt race_start = -1;     // work count when the current race began
+  PetscInt undecided = 0;       // races ended without a 10-fold lead
   Iterate *winner = &A;
   NcpReason reason = NcpReason::Iterating;
   for (;;) {
@@ -292,13 +298,31 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
         phase_start = a_sweeps; phase_best = A.best_err;
         PetscCall(PetscSNPrintf(note, sizeof note, "anderson: accelerated iterate 10 x ahead (%.3e against %.3e): race ended", A.best_err, B.best_err));
         PetscCall(NcpSolverMonitorNote(S, work, note));
+      } else if (work - race_start >= 2 * aa_window) {
+        // Undecided after aa_window sweeps of each: both iterates make the same slow
+        // progress (a stalled solve), and running both doubles the cost of every sweep.
+        // The plain iterate, cheaper per sweep, is kept unless the accelerated one is
+        // ahead; an accelerated iterate kept this way starts the next race only after a
+        // window twice as long (each undecided race doubles it).
+        ++undecided;
+        if (B.best_err <= A.best_err) {
+          A.alive = false;
+          aa_off_sweep = work;
+          PetscCall(PetscSNPrintf(note, sizeof note, "anderson: race undecided after %" PetscInt_FMT " sweeps (plain %.3e, accelerated %.3e): plain sweeps from now on", work - race_start, B.best_err, A.best_err));
+        } else {
+          B.alive = false;
+          phase_start = a_sweeps; phase_best = A.best_err;
+          PetscCall(PetscSNPrintf(note, sizeof note, "anderson: race undecided after %" PetscInt_FMT " sweeps (plain %.3e, accelerated %.3e): accelerated iterate kept", work - race_start, B.best_err, A.best_err));
+        }
+        PetscCall(NcpSolverMonitorNote(S, work, note));
       }
     }
     // a stagnant accelerated window starts a race
-    if (A.alive && A.accelerate && !B.alive && a_sweeps - phase_start >= aa_window) {
+    if (A.alive && A.accelerate && !B.alive && a_sweeps - phase_start >= (aa_window << std::min<PetscInt>(undecided, 20))) {
       if (!(A.best_err <= 0.5 * phase_best) && A.err > s.tol) {
         B.x = A.best;
         B.alive = true;
+        race_start = work;
         B.best_err = std::numeric_limits<double>::infinity();
         B.omega = A.omega; B.omega_b = A.omega_b; B.halvings = A.halvings;
         ++races;
