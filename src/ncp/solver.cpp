@@ -235,7 +235,7 @@ PetscErrorCode NcpSolverSetFromOptions(NcpSolver S)
     PetscCall(PetscOptionsEList("-convergence", "Particle path: stopping test: natural-map error <= tol, thesis criterion I (local) or II (global) < alpha", "NcpSolverSetFromOptions", convergence_names, 3, convergence_names[conv], &conv, &set));
     PetscCall(NscdOptionsReal("-alpha", "Particle path: threshold of the thesis criteria I and II", "NcpSolverSetFromOptions", o.alpha, &o.alpha, &set));
     PetscCall(NscdOptionsInt("-min_sweeps", "Particle path: minimum sweeps per solve", "NcpSolverSetFromOptions", o.min_sweeps, &o.min_sweeps, &set));
-    PetscCall(NscdOptionsInt("-check_interval", "Particle path: sweeps between natural-map error checks", "NcpSolverSetFromOptions", o.check_interval, &o.check_interval, &set));
+    PetscCall(NscdOptionsInt("-check_interval", "Sweeps between natural-map error checks (particle path; the assembled plain nlgs/jacobi: at most this many, fewer as the error nears the tolerance)", "NcpSolverSetFromOptions", o.check_interval, &o.check_interval, &set));
   }
   o.convergence = (Convergence)conv;
   if (S->ops.setfromoptions) PetscCall(S->ops.setfromoptions(S, PetscOptionsObject));

@@ -41,8 +41,9 @@ SolveStatus NcpReasonStatus(NcpReason r);
 
 typedef struct _p_NcpSolver *NcpSolver;
 
-// What a monitor sees after a check (every sweep on the assembled path, every
-// -cd_check_interval sweeps on the particle path).
+// What a monitor sees after a check (every -cd_check_interval sweeps on the particle
+// path; on the assembled path every sweep with acceleration, else spaced by at most
+// -cd_check_interval sweeps, NcpFixedPointSolve).
 struct NcpMonitorInfo {
   PetscInt sweep = 0;
   double error = 0;          // the stopping value max(||F||, ||min(r_n, u_n)||) / ||q||

@@ -282,8 +282,33 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   PetscInt undecided = 0;       // races ended without a 10-fold lead
   Iterate *winner = &A;
   NcpReason reason = NcpReason::Iterating;
+  // The plain iteration (m = 0: the assembled nlgs and jacobi) evaluates its error, which
+  // costs about one sweep (u = W r + q and the natural map), only where it can matter:
+  // after a check at error e with the rate rho per sweep seen since the previous check,
+  // the next check comes after max(1, min(check_interval, 0.5 log(tol / e) / log rho))
+  // sweeps (check_interval when not contracting). Near the tolerance every sweep is
+  // checked, so the sweep count is the every-sweep count unless the error dips below the
+  // tolerance and back within one interval; -cd_check_interval 1 checks every sweep.
+  const bool spaced = !A.accelerate && s.check_interval > 1;
+  PetscInt next_check = 0, prev_check = -1;
+  double prev_err = 0;
   for (;;) {
+    if (spaced && work < next_check && work < s.max_sweeps) {
+      PetscCall(sweep_once(A));
+      ++a_sweeps; ++work;
+      continue;
+    }
     if (A.alive) PetscCall(evaluate(A, "accelerated", work));
+    if (spaced) {
+      PetscInt k = 1;
+      if (prev_check >= 0 && work > prev_check && prev_err > 0 && A.err > s.tol && std::isfinite(A.err)) {
+        const double rho = std::pow(A.err / prev_err, 1.0 / (double)(work - prev_check));
+        const double need = rho < 1 ? std::log(s.tol / A.err) / std::log(rho) : INFINITY;
+        k = (PetscInt)std::max(1.0, std::min((double)s.check_interval, std::floor(0.5 * need)));
+      }
+      prev_check = work; prev_err = A.err;
+      next_check = work + k;
+    }
     if (B.alive) PetscCall(evaluate(B, "plain", work));
     if (A.alive && a_sweeps == 0) phase_best = A.best_err;
     // the race: a 10-fold lead of the best errors decides
