@@ -287,8 +287,9 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   // after a check at error e with the rate rho per sweep seen since the previous check,
   // the next check comes after max(1, min(check_interval, 0.5 log(tol / e) / log rho))
   // sweeps (check_interval when not contracting). Near the tolerance every sweep is
-  // checked, so the sweep count is the every-sweep count unless the error dips below the
-  // tolerance and back within one interval; -cd_check_interval 1 checks every sweep.
+  // checked, so the sweep count is the every-sweep count unless the error falls faster
+  // than the rate seen (then at most check_interval - 1 sweeps more); -cd_check_interval 1
+  // checks every sweep.
   const bool spaced = !A.accelerate && s.check_interval > 1;
   PetscInt next_check = 0, prev_check = -1;
   double prev_err = 0;
