@@ -290,27 +290,36 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   // checked, so the sweep count is the every-sweep count unless the error falls faster
   // than the rate seen (then at most check_interval - 1 sweeps more); -cd_check_interval 1
   // checks every sweep.
-  const bool spaced = !A.accelerate && s.check_interval > 1;
+  // The same for the plain iterate left alone after a race (anderson's tail on a problem
+  // it does not help).
   PetscInt next_check = 0, prev_check = -1;
   double prev_err = 0;
+  Iterate *spaced_for = nullptr;
   for (;;) {
-    if (spaced && work < next_check && work < s.max_sweeps) {
-      PetscCall(sweep_once(A));
-      ++a_sweeps; ++work;
+    Iterate *solo = s.check_interval <= 1 ? nullptr : (A.alive && !A.accelerate) ? &A : (!A.alive && B.alive) ? &B : nullptr;
+    if (solo != spaced_for) {  // a new plain iterate alone: its first check now
+      spaced_for = solo;
+      prev_check = -1;
+      next_check = work;
+    }
+    if (solo && work < next_check && work < s.max_sweeps) {
+      PetscCall(sweep_once(*solo));
+      if (solo == &A) ++a_sweeps;
+      ++work;
       continue;
     }
     if (A.alive) PetscCall(evaluate(A, "accelerated", work));
-    if (spaced) {
+    if (B.alive) PetscCall(evaluate(B, "plain", work));
+    if (solo) {
       PetscInt k = 1;
-      if (prev_check >= 0 && work > prev_check && prev_err > 0 && A.err > s.tol && std::isfinite(A.err)) {
-        const double rho = std::pow(A.err / prev_err, 1.0 / (double)(work - prev_check));
-        const double need = rho < 1 ? std::log(s.tol / A.err) / std::log(rho) : INFINITY;
+      if (prev_check >= 0 && work > prev_check && prev_err > 0 && solo->err > s.tol && std::isfinite(solo->err)) {
+        const double rho = std::pow(solo->err / prev_err, 1.0 / (double)(work - prev_check));
+        const double need = rho < 1 ? std::log(s.tol / solo->err) / std::log(rho) : INFINITY;
         k = (PetscInt)std::max(1.0, std::min((double)s.check_interval, std::floor(0.5 * need)));
       }
-      prev_check = work; prev_err = A.err;
+      prev_check = work; prev_err = solo->err;
       next_check = work + k;
     }
-    if (B.alive) PetscCall(evaluate(B, "plain", work));
     if (A.alive && a_sweeps == 0) phase_best = A.best_err;
     // the race: a 10-fold lead of the best errors decides
     if (A.alive && B.alive) {
