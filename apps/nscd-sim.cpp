@@ -613,6 +613,14 @@ PetscErrorCode Summary(const RunState &run, const DecomposeOptions &dopt, const 
       .add("saved_fraction", sim.row_updates_full > 0 ? 1.0 - sim.contact_updates / sim.row_updates_full : 0.0);
     js.add("islands", d);
   }
+  {
+    // Settled rows (-cd_settled): solves that skipped settled rows and the row updates skipped.
+    JsonWriter d;
+    d.add("on", (bool)sim.solver.settled).add("sweeps", (long long)sim.solver.settled_sweeps).add("period", (long long)sim.solver.settled_period)
+      .add("rtol", sim.solver.settled_rtol).add("solves_on", (long long)sim.settled_solves).add("row_updates_skipped", sim.settled_skipped)
+      .add("skipped_fraction", sim.row_updates_full > 0 ? sim.settled_skipped / sim.row_updates_full : 0.0);
+    js.add("settled", d);
+  }
   if (run.dist) {
     const DecomposeStats &ds = run.dist->stats();
     JsonWriter d;

@@ -228,6 +228,7 @@ PetscErrorCode BuildCompressedPacking(const SceneParams &sp, Scene *s, PetscInt 
   sim.solver.tol = sp.prep_solver_tol;
   sim.solver.check_interval = 5;
   sim.solver.seed = sp.seed;
+  sim.solver.islands = IslandsMode::Off;  // the prepared states of before the islands' default auto
   PetscCall(sim.setup());
   PetscInt k = 0, calm = 0;
   double ke = 0;
@@ -333,6 +334,7 @@ PetscErrorCode BuildHorizontalFilling(const SceneParams &sp, Scene *s, PetscInt 
   sim.solver.tol = sp.prep_solver_tol;
   sim.solver.check_interval = 5;
   sim.solver.seed = sp.seed;
+  sim.solver.islands = IslandsMode::Off;  // the prepared states of before the islands' default auto
   PetscCall(sim.setup());
   // 1. Settle against the left wall under the gravity along -x.
   PetscInt k1 = 0, k2 = 0;

@@ -786,6 +786,7 @@ PetscErrorCode relax(const SceneParams &sp, Scene *s, Progress &prog, GrowStats 
   sim->solver.seed = sp.seed;
   sim->solver.coarse_slab = sp.packing_coarse;
   sim->solver.coarse_overlap = sp.packing_coarse_overlap;
+  sim->solver.islands = IslandsMode::Off;  // the prepared states of before the islands' default auto
   PetscCall(sim->setup());
   std::unique_ptr<Distributed> dist;
   if (size > 1) {

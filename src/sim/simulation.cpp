@@ -185,6 +185,8 @@ PetscErrorCode Simulation::step()
   islands_solves += last.solve.islands_on ? 1 : 0;
   islands_reused += last.solve.islands_reused ? 1 : 0;
   time_islands += last.solve.time_islands;
+  settled_solves += last.solve.settled_on ? 1 : 0;
+  settled_skipped += last.solve.settled_skipped;
   row_updates_full += last.solve.row_updates_full > 0 ? last.solve.row_updates_full : last.solve.contact_updates;
   steps_done += 1;
   if (last.solve.status == SolveStatus::Diverged) n_diverged += 1;

@@ -7,7 +7,7 @@
 #  * with islands on, every step of a gas and of the clusters ends converged at the
 #    tolerance (the final error over every row, per step in the CSV), on 1 and 2 ranks;
 #  * the gas (-cd_islands auto) has the same number of islands on 1 and 2 ranks, and
-#    islands skip rows there; the default (off) skips none;
+#    islands skip rows there; off skips none;
 #  * the converged impulses with and without islands agree to the tolerance's precision on
 #    the chain, the lattice and a packing (on forced: each is one island).
 set -u
@@ -53,7 +53,7 @@ for np in 1 2; do
   mpiexec -n $np --oversubscribe "$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands auto -cd_csv "$T/gas$np.csv" -cd_summary "$T/gas$np.json" -cd_quiet > "$T/gas.log" 2>&1 \
     || { echo "FAIL: gas on $np ranks"; tail -5 "$T/gas.log"; fail=1; }
 done
-"$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_summary "$T/gasoff.json" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: gas islands off"; fail=1; }
+"$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands off -cd_summary "$T/gasoff.json" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: gas islands off"; fail=1; }
 /usr/bin/python3 - "$T" <<'PY' || fail=1
 import csv, json, sys
 T = sys.argv[1]
@@ -72,7 +72,7 @@ ok = g[1]["islands"]["islands_last"] == g[2]["islands"]["islands_last"] and g[1]
 print(("ok" if ok else "FAIL") + ": gas: the same islands on 1 and 2 ranks (%d, %d)" % (g[1]["islands"]["islands_last"], g[2]["islands"]["islands_last"]))
 bad |= not ok
 ok = off["islands"]["mode"] == "off" and off["islands"]["solves_on"] == 0 and off["islands"]["saved_fraction"] == 0 and off["not_converged_steps"] == 0
-print(("ok" if ok else "FAIL") + ": gas with the default (-cd_islands off): no island skipped, %d row updates (on: %d)" % (off["contact_updates"], g[1]["contact_updates"]))
+print(("ok" if ok else "FAIL") + ": gas with -cd_islands off: no island skipped, %d row updates (on: %d)" % (off["contact_updates"], g[1]["contact_updates"]))
 bad |= not ok
 sys.exit(1 if bad else 0)
 PY

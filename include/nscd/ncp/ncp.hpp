@@ -64,10 +64,10 @@ enum class SweepKernel : int { Auto = 0, Branch = 1, Clip = 2 };
 // components of the bodies linked by candidate rows (walls and immobile bodies do not
 // link), each swept until it meets its share of the tolerance and then skipped. auto: on
 // when the largest island holds less than half of the rows (a dilute scene); on: always
-// (nlgs, natural-map test); off: never (the plain sweep, bitwise as before). Default off:
-// auto also switches them on in the compression of a packing's preparation (a dilute gas
-// at first), which changes the prepared packings that tests and studies are pinned to;
-// that change was not validated in this round (docs/performance.md, "Islands").
+// (nlgs, natural-map test); off: never (the plain sweep, bitwise as before). Default auto.
+// The scenes' preparations (the packing's compression, the shear cell's settling) set off:
+// their prepared states stay those that tests and studies are pinned to (docs/performance.md,
+// "Islands").
 enum class IslandsMode : int { Auto = 0, On = 1, Off = 2 };
 const char *to_string(SolveStatus s);
 // Why a solve stopped (KSPConvergedReason's convention: > 0 converged, < 0 not).
@@ -108,7 +108,17 @@ struct SolverOptions {
   MixedPhase mixed_phase = MixedPhase::Start;
   PetscBool mixed_redraw = PETSC_FALSE;  // mixed: a new parallel set every sweep
   SweepKernel kernel = SweepKernel::Auto;
-  IslandsMode islands = IslandsMode::Off;
+  IslandsMode islands = IslandsMode::Auto;
+  // Settled rows (-cd_settled, impls/nlgs/particle.cpp, docs/architecture.md "Settled
+  // rows"): nlgs's plain loop skips a row while the velocity changes of its bodies since
+  // its last update stay below settled_rtol tol ||q|| / sqrt(rows) (or, for an open row,
+  // below its opening velocity), after settled_sweeps updates of its own that changed
+  // nothing measurable, for at most settled_period sweeps. The stopping test is unchanged
+  // (every row).
+  PetscBool settled = PETSC_FALSE;
+  PetscInt settled_sweeps = 1;
+  PetscInt settled_period = 32;
+  double settled_rtol = 0.1;
   std::uint64_t seed = 1;
   // -cd_coarse_slab H (> 0): the nlgs family's coarse correction along y: slabs of height H
   // moved as rigid bodies between two horizontal walls every coarse_interval sweeps
@@ -153,6 +163,10 @@ struct SolveStats {
   double row_updates_full = 0;
   double time_islands = 0;      // seconds finding the islands (or checking the cached ones)
   bool islands_reused = false;  // the last solve's islands taken again (the same rows)
+  // Settled rows (-cd_settled): whether the solve skipped settled rows, and the row
+  // updates it skipped (row_updates_full - contact_updates of that solve, all ranks).
+  bool settled_on = false;
+  double settled_skipped = 0;
   NcpReason reason = NcpReason::Iterating;  // why the solve stopped (status: its summary)
 };
 

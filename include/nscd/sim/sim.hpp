@@ -81,6 +81,8 @@ public:
   double row_updates_full = 0;
   double time_islands = 0;        // finding the islands
   PetscInt islands_reused = 0;    // solves that took the last solve's islands (same rows)
+  PetscInt settled_solves = 0;    // solves that skipped settled rows (-cd_settled)
+  double settled_skipped = 0;     // row updates they skipped
   PetscInt n_diverged = 0;
 
   PetscErrorCode setup();

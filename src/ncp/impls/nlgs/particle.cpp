@@ -269,6 +269,167 @@ void sweep_impl(NcpProblem &P, const SolverOptions &o, Variant var, SweepState &
   }
 }
 
+// Settled rows (-cd_settled; docs/architecture.md "Settled rows"): a residual-driven
+// ("lazy") Gauss-Seidel inside nlgs's plain loop. An update solves its row's local problem
+// exactly (omega 1), so the row's residual afterwards is zero and can only grow when its
+// bodies' velocities change. Every body carries the sum D of |dvx| + |dvy| + r |dw| of all
+// changes applied to it in this solve (by its rows, by the ghost update, by the boundary
+// relaxation), and every row the sum D_i + D_j at its last update. The difference bounds
+// how far the row's normal and tangential contact velocities have moved since, hence (P_K
+// being nonexpansive) its natural-map residual. A row is skipped while that bound stays
+// below its slack: thr = settled_rtol tol ||q|| / sqrt(rows) (changes nothing measurable:
+// the skipped rows together hold at most ~settled_rtol^2 of the test's budget), or for an
+// open row (Rn = 0 after the update) max(thr, u_n), since it stays open and its answer
+// stays exactly (0, 0) while u_n > 0. A row must also have had settled_sweeps updates in a
+// row without a measurable change of its own, and comes back after settled_period sweeps
+// at the latest. Rows on a wall free along its axis are never skipped (the wall couples
+// them all). The stopping test is the plain loop's, over every row.
+struct SettledState {
+  struct Row {
+    double limit;         // skip while D_i + D_j < limit (D_i + D_j after the last update + slack)
+    std::int32_t until;   // skip only in sweeps before this one (0: not settled)
+    std::int32_t quiet;   // updates in a row without a measurable change of its own
+  };
+  std::vector<Row> row;             // per owned row (pp, then pw)
+  std::vector<std::int32_t> ij;     // per owned row: its bodies (a wall row: i twice)
+  std::vector<double> D;            // per local body (native and ghost): sum of its velocity changes
+  std::vector<PetscInt> list_pp, list_pw;  // this sweep's rows, in the sweep's order
+  std::vector<PetscInt> xb;         // bodies the post-sweep (ghost update, relaxation) may change
+  std::vector<double> xv;           // their (vx, vy, r w) before it
+  double thr = 0, thr2 = 0;
+  int K = 1, period = 32, it = 0, woken = -(1 << 30);
+  double made = 0;                  // row updates made in this solve (this rank)
+  PetscInt npp = 0;
+  // Whether row m is updated in this sweep (gate: max(it, woken + period)); branch-free.
+  NSCD_HOT_INLINE bool visit(PetscInt m, int gate) const
+  {
+    const Row &r = row[m];
+    return !((r.until > gate) & (D[ij[2 * m]] + D[ij[2 * m + 1]] < r.limit));
+  }
+  NSCD_HOT_INLINE void note(PetscInt m, PetscInt bi, PetscInt bj, bool changed, double sl)
+  {
+    Row &r = row[m];
+    r.limit = D[bi] + D[bj] + sl;
+    r.quiet = changed ? 0 : r.quiet + 1;
+    r.until = r.quiet >= K ? it + period : 0;
+  }
+  // Every row updated in the next sweep (after the coarse correction, or a check that did
+  // not lower the error).
+  void wake_all() { woken = it; }
+};
+
+// D's increment of a body from an impulse change (dn, dt) along (n, t): a bound of
+// |dvx| + |dvy| + r |dw|, since |px| + |py| <= sqrt(2) (|dn| + |dt|) for a unit n.
+NSCD_HOT_INLINE double dv_measure(const BodyRow &b, double e, double adt)
+{
+  return std::fma(b.inv_m, e, b.r * b.inv_Ir * adt);
+}
+
+// pp_gs's update (pp_local's operations, so the same values) and the settled bookkeeping.
+template <int K>
+NSCD_HOT_INLINE void pp_settled(ContactList &L, PetscInt c, BodyRow *body, double mu, double omega, SettledState &T)
+{
+  ContactRow &k = L.row[c];
+  BodyRow &a = body[k.i], &b = body[k.j];
+  double rn = k.rn, rt = k.rt, un, ut = 0;
+  if (K != 0) {
+    pp_velocity(k, a, b, un, ut);
+    local_diag<K>(k.iWnn, k.iWtt, un, ut, mu, rn, rt);
+  } else {
+    pp_velocity_n(k, a, b, un);
+    rn = std::max(0.0, std::fma(-k.iWnn, un, rn));
+  }
+  if (omega != 1.0) relax(omega, mu, k.rn, k.rt, rn, rt);
+  const double dn = rn - k.rn, dt = rt - k.rt;
+  pp_apply_t<K != 0>(k, a, b, dn, dt);
+  k.rn = rn; k.rt = rt;
+  const double adn = std::abs(dn), adt = std::abs(dt), e = M_SQRT2 * (adn + adt);
+  T.D[k.i] += dv_measure(a, e, adt);
+  T.D[k.j] += dv_measure(b, e, adt);
+  // open: the answer stays (0, 0) while u_n > 0; u_n after the update (W diagonal for disks)
+  const double un1 = std::fma(a.inv_m + b.inv_m, dn, un);
+  const double sl = rn == 0 ? std::max(T.thr, un1) : T.thr;
+  T.note(c, k.i, k.j, adn > T.thr * k.iWnn || adt > T.thr * k.iWtt, sl);
+}
+
+template <int K>
+NSCD_HOT_INLINE void pw_settled(NcpProblem &P, PetscInt c, double omega, SettledState &T)
+{
+  ContactList &L = P.c->pw;
+  ContactRow &k = L.row[c];
+  BodyRow &a = P.body[k.i];
+  const WallRow &wl = P.wall[k.j];
+  double rn, rt;
+  pw_local<K>(k, a, wl, K != 0 ? L.mu[c] : 0.0, omega, rn, rt);
+  const double dn = rn - k.rn, dt = rt - k.rt;
+  pw_apply_acc(P, k, a, dn, dt);
+  k.rn = rn; k.rt = rt;
+  const double adn = std::abs(dn), adt = std::abs(dt);
+  T.D[k.i] += dv_measure(a, M_SQRT2 * (adn + adt), adt);
+  double un, ut;
+  pw_velocity(k, a, wl, un, ut);
+  const double sl = rn == 0 ? std::max(T.thr, un) : T.thr;
+  const bool changed = wl.inv_m > 0 || adn > T.thr * k.iWnn || adt > T.thr * k.iWtt;
+  // (the gate counts D_i twice for a wall row: the slack too; a mobile wall's rows never settle)
+  T.note(T.npp + c, k.i, k.i, changed, 2 * sl);
+}
+
+// One nlgs sweep (sweep_impl's orders, the same shuffles) over the rows not settled: the
+// rows to update are listed first (branch-free), then updated in that order.
+template <int K>
+void sweep_settled_impl(NcpProblem &P, const SolverOptions &o, SweepState &S, SettledState &T)
+{
+  ContactList &pp = P.c->pp;
+  BodyRow *body = P.body.data();
+  const double mu = P.mu_p, om = o.omega;
+  const PetscInt npp = pp.n_owned, npw = P.c->pw.n_owned;
+  const int gate = std::max(T.it, T.woken + T.period);
+  PetscInt *list = T.list_pp.data(), n = 0;
+  auto consider = [&](PetscInt c) {
+    list[n] = c;
+    n += T.visit(c, gate);
+  };
+  switch (o.order) {
+  case SweepOrder::Fixed:
+    for (PetscInt c = 0; c < npp; ++c) consider(c);
+    break;
+  case SweepOrder::Random:
+    S.rng.shuffle(S.order_pp);
+    for (PetscInt c : S.order_pp) consider(c);
+    break;
+  case SweepOrder::Blocked: {
+    S.rng.shuffle(S.blocks);
+    const PetscInt B = o.block_size;
+    for (PetscInt blk : S.blocks) {
+      const PetscInt e = std::min(npp, (blk + 1) * B);
+      for (PetscInt c = blk * B; c < e; ++c) consider(c);
+    }
+    break;
+  }
+  }
+  for (PetscInt q = 0; q < n; ++q) pp_settled<K>(pp, list[q], body, mu, om, T);
+  T.made += (double)n;
+  if (npw) {
+    if (o.order == SweepOrder::Random) S.rng.shuffle(S.order_pw);
+    PetscInt nw = 0;
+    PetscInt *lw = T.list_pw.data();
+    for (PetscInt c : S.order_pw) {
+      lw[nw] = c;
+      nw += T.visit(npp + c, gate);
+    }
+    for (PetscInt q = 0; q < nw; ++q) pw_settled<K>(P, lw[q], om, T);
+    T.made += (double)nw;
+  }
+}
+
+typedef void (*SettledSweepFn)(NcpProblem &, const SolverOptions &, SweepState &, SettledState &);
+
+SettledSweepFn pick_settled_sweep(bool friction, bool clip)
+{
+  if (!friction) return sweep_settled_impl<0>;
+  return clip ? sweep_settled_impl<2> : sweep_settled_impl<1>;
+}
+
 typedef void (*SweepFn)(NcpProblem &, const SolverOptions &, Variant, SweepState &, SweepAcc &);
 
 template <int K>
@@ -712,6 +873,63 @@ PetscErrorCode solve_islands(NcpSolver Sv, NcpProblem &P, Sweeper &W, const Isla
   PetscFunctionReturn(0);
 }
 
+// Settled rows: the state of one solve. The bodies the post-sweep may change (ranks > 1):
+// the ghost bodies (their owners' rows), the bodies of foreign rows (their impulses applied
+// by the ghost update) and of the boundary rows (the relaxation).
+void settled_setup(NcpProblem &P, const SolverOptions &o, double n_glob, PetscMPIInt size, SettledState *T)
+{
+  const ContactList &pp = P.c->pp, &pw = P.c->pw;
+  const PetscInt npp = pp.n_owned, npw = pw.n_owned, npp_all = pp.size(), nb = (PetscInt)P.body.size();
+  T->npp = npp;
+  T->K = (int)o.settled_sweeps;
+  T->period = (int)o.settled_period;
+  T->thr2 = o.settled_rtol * o.settled_rtol * o.tol * o.tol * P.q_norm2 / std::max(n_glob, 1.0);
+  T->thr = std::sqrt(T->thr2);
+  T->D.assign(nb, 0.0);
+  T->row.assign(npp + npw, SettledState::Row{0.0, 0, 0});
+  T->ij.resize(2 * (size_t)(npp + npw));
+  for (PetscInt m = 0; m < npp; ++m) { T->ij[2 * m] = pp.row[m].i; T->ij[2 * m + 1] = pp.row[m].j; }
+  for (PetscInt c = 0; c < npw; ++c) T->ij[2 * (npp + c)] = T->ij[2 * (npp + c) + 1] = pw.row[c].i;
+  T->list_pp.resize(npp);
+  T->list_pw.resize(npw);
+  T->xb.clear();
+  if (size > 1) {
+    std::vector<char> mark(nb, 0);
+    auto add = [&](PetscInt b) {
+      if (!mark[b]) { mark[b] = 1; T->xb.push_back(b); }
+    };
+    for (PetscInt b = P.n_native; b < nb; ++b) add(b);
+    for (PetscInt m = npp; m < npp_all; ++m) { add(pp.row[m].i); add(pp.row[m].j); }
+    if (P.exchanger) {
+      const Exchanger::BoundaryRows br = P.exchanger->boundary_rows();
+      for (size_t q = 0; q < br.n; ++q) { add(pp.row[br.rows[q]].i); add(pp.row[br.rows[q]].j); }
+    }
+  }
+  T->xv.resize(3 * T->xb.size());
+}
+
+// One sweep over the rows not settled and its post-sweep; the post-sweep's velocity
+// changes of the bodies it may touch go into their D (which wakes the owned rows on them).
+PetscErrorCode settled_sweep(Sweeper &W, SettledState &T, SettledSweepFn fn, double *t_sweep)
+{
+  PetscFunctionBeginUser;
+  NcpProblem &P = W.P;
+  T.it += 1;
+  const double t0 = MPI_Wtime();
+  fn(P, W.o, W.S, T);
+  *t_sweep += MPI_Wtime() - t0;
+  for (size_t q = 0; q < T.xb.size(); ++q) {
+    const BodyRow &b = P.body[T.xb[q]];
+    T.xv[3 * q] = b.vx; T.xv[3 * q + 1] = b.vy; T.xv[3 * q + 2] = b.r * b.w;
+  }
+  PetscCall(W.exchange_after());
+  for (size_t q = 0; q < T.xb.size(); ++q) {
+    const BodyRow &b = P.body[T.xb[q]];
+    T.D[T.xb[q]] += std::abs(b.vx - T.xv[3 * q]) + std::abs(b.vy - T.xv[3 * q + 1]) + std::abs(b.r * b.w - T.xv[3 * q + 2]);
+  }
+  PetscFunctionReturn(0);
+}
+
 // The nlgs family's solve: sweeps, exchange, the convergence test (natural-map error every
 // -cd_check_interval sweeps, or the thesis's criteria I/II after every sweep).
 PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
@@ -759,6 +977,19 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     coarse.overlap_share = o.coarse_overlap;
     PetscCall(NcpCoarseSlabSetup(P, o.coarse_slab, o.coarse_rtol, &coarse));
   }
+  // Settled rows (-cd_settled): nlgs with the natural-map test, no rolling friction.
+  const bool use_settled = o.settled && W.var == Variant::NLGS && !track && !P.rolling;
+  SettledState settled;
+  SettledSweepFn settled_fn = nullptr;
+  double err_prev = PETSC_MAX_REAL;
+  if (use_settled) {
+    settled_setup(P, o, n_owned_glob, W.size, &settled);
+    // The clip kernel always: the rows updated change from sweep to sweep, so the branch
+    // predictor cannot learn the open / stick / slide pattern that makes the branch kernel
+    // faster on small problems (kAutoClipRows); an explicit -cd_nlgs_kernel branch holds.
+    W.clip = P.friction && o.kernel != SweepKernel::Branch;
+    settled_fn = pick_settled_sweep(P.friction, W.clip);
+  }
   NcpReason reason = NcpReason::DivergedMaxSweeps;
   PetscInt it = 0;
   for (it = 1; it <= o.max_sweeps; ++it) {
@@ -769,8 +1000,10 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
       PetscCall(NcpCoarseSlabCorrect(P, o.coarse_damping, coarse));
       st->time_exchange += MPI_Wtime() - tc;
       ++st->coarse_corrections;
+      if (use_settled) settled.wake_all();  // every body moved
     }
-    PetscCall(W.sweep(it, &st->time_sweeps));
+    if (use_settled) PetscCall(settled_sweep(W, settled, settled_fn, &st->time_sweeps));
+    else PetscCall(W.sweep(it, &st->time_sweeps));
     const double t1 = MPI_Wtime();
     st->contact_updates += n_owned_glob;
     NcpReason r = NcpReason::Iterating;
@@ -788,6 +1021,12 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
       r = test.check(it, st->error, st->error_signorini, false);
       info.error = NcpConvergenceTest::value(st->error, st->error_signorini);
       checked = true;
+      // Settled rows: a check that did not lower the error wakes every row (the skipping
+      // never stalls the iteration; the same rule on every rank: the error is global).
+      if (use_settled && r == NcpReason::Iterating) {
+        if (info.error >= err_prev) settled.wake_all();
+        err_prev = info.error;
+      }
     }
     st->time_exchange += MPI_Wtime() - t1;
     if (checked) PetscCall(NcpSolverMonitor(Sv, info));
@@ -799,6 +1038,13 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
   st->sweeps = std::min(it, o.max_sweeps);
   st->sweeps_clip = W.clip ? st->sweeps : 0;
   st->row_updates_full = st->contact_updates;
+  if (use_settled) {
+    double made = settled.made;
+    if (W.size > 1) PetscCallMPI(MPI_Allreduce(&settled.made, &made, 1, MPI_DOUBLE, MPI_SUM, P.comm));
+    st->contact_updates = made;
+    st->settled_on = true;
+    st->settled_skipped = st->row_updates_full - made;
+  }
   PetscCall(final_error(P, st));
   if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
   NcpSetReason(st, reason);
@@ -1052,7 +1298,11 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   PetscInt isl = (PetscInt)o.islands;
   if (var == Variant::NLGS) {
     const char *islands[] = {"auto", "on", "off"};
-    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto: on when the largest island holds < 50% of the rows (dilute scenes: the gas); on; off (the plain sweep; the default)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
+    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto (the default): on when the largest island holds < 50% of the rows (dilute scenes: the gas; the scenes' preparations set off); on; off (the plain sweep)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
+    PetscCall(PetscOptionsBool("-settled", "Particle path, nlgs (natural-map test, no rolling friction; not inside -islands' sweep): skip settled rows: a row is not updated while the velocity changes of its two bodies since its last update (by any row, also across ranks) stay below -settled_rtol tol ||q|| / sqrt(rows), or for an open row below its opening velocity; the stopping test still covers every row", "NcpSolverSetFromOptions", o.settled, &o.settled, &set));
+    PetscCall(NscdOptionsInt("-settled_sweeps", "Particle path, nlgs: updates in a row that changed its contact velocity by less than the threshold before a row may be skipped (-settled)", "NcpSolverSetFromOptions", o.settled_sweeps, &o.settled_sweeps, &set));
+    PetscCall(NscdOptionsInt("-settled_period", "Particle path, nlgs: a skipped row is updated again after at most this many sweeps (-settled)", "NcpSolverSetFromOptions", o.settled_period, &o.settled_period, &set));
+    PetscCall(NscdOptionsReal("-settled_rtol", "Particle path, nlgs: the threshold of -settled as a share of tol ||q|| / sqrt(rows) (the skipped rows hold at most about its square of the stopping test's budget)", "NcpSolverSetFromOptions", o.settled_rtol, &o.settled_rtol, &set));
     PetscCall(NscdOptionsReal("-coarse_slab", "Particle path, nlgs: coarse correction along y every -coarse_interval sweeps, slabs of this height moved as rigid bodies between the horizontal walls (0: off, the thesis's solver)", "NcpSolverSetFromOptions", o.coarse_slab, &o.coarse_slab, &set));
     PetscCall(NscdOptionsInt("-coarse_interval", "Particle path, nlgs: sweeps between coarse slab corrections", "NcpSolverSetFromOptions", o.coarse_interval, &o.coarse_interval, &set));
     PetscCall(NscdOptionsReal("-coarse_rtol", "Particle path, nlgs: the coarse slab corrections of a solve stop once one changes no interface by more than this share of the larger wall's total normal impulse", "NcpSolverSetFromOptions", o.coarse_rtol, &o.coarse_rtol, &set));
@@ -1077,6 +1327,9 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
              "-%scoarse_slab: the coarse slab correction runs in nlgs' own solve, not as the inner sweep of anderson (use -cd_solver_type nlgs -cd_coarse_slab H)", Sv->prefix.c_str());
   PetscCheck(o.coarse_interval >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_interval must be >= 1", Sv->prefix.c_str());
   PetscCheck(o.coarse_damping > 0 && o.coarse_damping <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%scoarse_damping %g must lie in (0, 1]", Sv->prefix.c_str(), o.coarse_damping);
+  PetscCheck(o.settled_sweeps >= 0 && o.settled_sweeps <= 255, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%ssettled_sweeps must lie in [0, 255]", Sv->prefix.c_str());
+  PetscCheck(o.settled_period >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%ssettled_period must be >= 1", Sv->prefix.c_str());
+  PetscCheck(o.settled_rtol >= 0, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%ssettled_rtol %g must be >= 0", Sv->prefix.c_str(), o.settled_rtol);
   PetscCheck(o.block_size >= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sblock_size must be >= 1", Sv->prefix.c_str());
   PetscCheck(o.parallel_fraction >= 0 && o.parallel_fraction <= 1, Sv->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sparallel_fraction %g must lie in [0, 1]", Sv->prefix.c_str(), o.parallel_fraction);
   PetscFunctionReturn(0);
