@@ -60,7 +60,11 @@ sys.exit(1 if bad else 0)
 PY
 
 # The same converged impulses with and without skipping: both answers at the tolerance tol,
-# the impulses within 100 tol of each other. The lattice and the packing frictionless
+# the impulses within 100 tol of each other, or within twice the distance of the plain
+# solver's answers for two sweep orders (random and blocked) at that tolerance (the
+# 400-disk packing: its impulses are fixed by the error only to ~2e-4 at tol 1e-6, the
+# plain solver's orders end 1.9e-4 to 2.3e-4 apart). No time-based load balancing
+# (-cd_lb_threshold -1), so the 2-rank runs are reproducible. The lattice and the packing frictionless
 # (mu = 0): with friction their impulses are statically indeterminate, not fixed by the
 # error (the plain solver's frictional lattice on 1 and 2 ranks ends 1.5% apart at tol
 # 1e-8, the packing's fixed and random orders 28% apart at 1e-5; docs/performance.md).
@@ -69,26 +73,31 @@ for cfg in "chain|1|1e-8|-cd_scene chain -cd_n 64 -cd_steps 3" "chain|2|1e-8|-cd
            "packing|1|1e-6|-cd_scene packing -cd_n 400 -cd_steps 3 -cd_mu 0 -cd_mu_wall 0" \
            "packing|2|1e-6|-cd_scene packing -cd_n 400 -cd_steps 3 -cd_mu 0 -cd_mu_wall 0"; do
   name=${cfg%%|*}; rest=${cfg#*|}; np=${rest%%|*}; rest=${rest#*|}; tol=${rest%%|*}; args=${rest#*|}
-  for mode in on off; do
-    flag=""; [ $mode = on ] && flag="-cd_settled"
-    mpiexec -n $np --oversubscribe "$SIM" $args -cd_tol $tol -cd_max_sweeps 200000 $flag -cd_output "$T/eq_${name}_${np}_$mode" -cd_summary "$T/eq_${name}_${np}_$mode.json" -cd_quiet > /dev/null 2>&1 \
+  for mode in on off ref; do
+    flag=""; [ $mode = on ] && flag="-cd_settled"; [ $mode = ref ] && flag="-cd_nlgs_order random"
+    mpiexec -n $np --oversubscribe "$SIM" $args -cd_tol $tol -cd_max_sweeps 200000 -cd_lb_threshold -1 $flag -cd_output "$T/eq_${name}_${np}_$mode" -cd_summary "$T/eq_${name}_${np}_$mode.json" -cd_quiet > /dev/null 2>&1 \
       || { echo "FAIL: $name on $np ranks, settled $mode"; fail=1; }
   done
-  /usr/bin/python3 - "$T/eq_${name}_${np}_on" "$T/eq_${name}_${np}_off" "$name on $np rank(s)" $tol <<'PY' || fail=1
+  /usr/bin/python3 - "$T/eq_${name}_${np}_on" "$T/eq_${name}_${np}_off" "$name on $np rank(s)" $tol "$T/eq_${name}_${np}_ref" <<'PY' || fail=1
 import h5py, json, sys
 import numpy as np
 def last(path):
     f = h5py.File(path + ".h5", "r"); g = f["snapshots"][sorted(f["snapshots"].keys())[-1]]["contacts"]
     return {int(k): (a, b) for k, a, b in zip(g["key"][()], g["rn"][()], g["rt"][()])}, json.load(open(path + ".json"))
-a, ja = last(sys.argv[1]); b, jb = last(sys.argv[2])
+a, ja = last(sys.argv[1]); b, jb = last(sys.argv[2]); c, jc = last(sys.argv[5])
 keys = sorted(set(a) | set(b))
-ra = np.array([a.get(k, (0, 0)) for k in keys]); rb = np.array([b.get(k, (0, 0)) for k in keys])
-rel = np.linalg.norm(ra - rb) / max(np.linalg.norm(rb), 1e-300)
+def rel(x, y):
+    rx = np.array([x.get(k, (0, 0)) for k in keys]); ry = np.array([y.get(k, (0, 0)) for k in keys])
+    return np.linalg.norm(rx - ry) / max(np.linalg.norm(ry), 1e-300)
+r, r_ref = rel(a, b), rel(c, b)
 tol = float(sys.argv[4])
-ok = (ja["settled"]["solves_on"] > 0 and jb["settled"]["solves_on"] == 0 and ja["error_last"] <= tol and jb["error_last"] <= tol
-      and ja["status_last"] == "converged" and jb["status_last"] == "converged" and set(a) == set(b) and rel < 100 * tol)
-print(("ok" if ok else "FAIL") + ": %s: impulses with and without skipping, |R_on - R_off| / |R_off| = %.2e (%d contacts, errors %.1e / %.1e, sweeps %d / %d, row updates %.0f / %.0f)"
-      % (sys.argv[3], rel, len(keys), ja["error_last"], jb["error_last"], ja["sweeps_total"], jb["sweeps_total"], ja["contact_updates"], jb["contact_updates"]))
+# The plain solver's own spread (random instead of blocked order, the same tolerance) is the
+# precision the tolerance fixes the impulses to: ill-conditioned problems (the packing) have
+# a larger spread than 100 tol.
+ok = (ja["settled"]["solves_on"] > 0 and jb["settled"]["solves_on"] == 0 and ja["error_last"] <= tol and jb["error_last"] <= tol and jc["error_last"] <= tol
+      and ja["status_last"] == "converged" and jb["status_last"] == "converged" and set(a) == set(b) and r < max(100 * tol, 2 * r_ref))
+print(("ok" if ok else "FAIL") + ": %s: impulses with and without skipping, |R_on - R_off| / |R_off| = %.2e (100 tol %.0e; the plain solver's random against blocked order %.2e; %d contacts, errors %.1e / %.1e, sweeps %d / %d, row updates %.0f / %.0f)"
+      % (sys.argv[3], r, 100 * tol, r_ref, len(keys), ja["error_last"], jb["error_last"], ja["sweeps_total"], jb["sweeps_total"], ja["contact_updates"], jb["contact_updates"]))
 sys.exit(0 if ok else 1)
 PY
 done
