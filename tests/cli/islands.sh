@@ -3,7 +3,8 @@
 #  * bad values are rejected;
 #  * the scene clusters (lines of 1, 2, 3, 5, 8, 13, 21 touching disks) has exactly the
 #    islands its layout gives, on 1, 2, 3 and 4 ranks (orb, and metis on 2), with islands
-#    cut by the ranks merged (spanning_ranks > 0 on more than one rank);
+#    cut by the ranks merged (spanning_ranks > 0 on 2 and 4 ranks with orb; no time-based
+#    load balancing, which on a loaded machine could move the cut off every cluster);
 #  * with islands on, every step of a gas and of the clusters ends converged at the
 #    tolerance (the final error over every row, per step in the CSV), on 1 and 2 ranks;
 #  * the gas (-cd_islands auto) has the same number of islands on 1 and 2 ranks, and
@@ -18,7 +19,7 @@ expect_fail "islands on: islands run with the natural-map test" -cd_scene cluste
 N=530  # 10 cycles of 1+2+3+5+8+13+21 disks
 for cfg in "1|orb" "2|orb" "3|orb" "4|orb" "2|metis"; do
   np=${cfg%%|*}; part=${cfg#*|}
-  mpiexec -n $np --oversubscribe "$SIM" -cd_scene clusters -cd_n $N -cd_steps 3 -cd_islands on -cd_partition_type $part \
+  mpiexec -n $np --oversubscribe "$SIM" -cd_scene clusters -cd_n $N -cd_steps 3 -cd_islands on -cd_partition_type $part -cd_lb_threshold -1 \
     -cd_csv "$T/cl_${np}_$part.csv" -cd_summary "$T/cl_${np}_$part.json" -cd_quiet > "$T/cl.log" 2>&1 \
     || { echo "FAIL: clusters on $np ranks ($part)"; tail -5 "$T/cl.log"; fail=1; }
 done
