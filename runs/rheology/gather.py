@@ -3,6 +3,7 @@ points.csv, the figures and the fits. Called by `rheo.py gather`; reads work/ wh
 exists (the chunks), else the committed data/ (so a checkout reproduces the figures)."""
 import glob
 import gzip
+import io
 import json
 import math
 import os
@@ -103,8 +104,37 @@ def build_data(s, vdir):
                            Ly_mean=float(np.nanmean(area / (lx * a["solid_fraction"]))), profiles=prof))
     os.makedirs(DATA, exist_ok=True)
     base = os.path.join(DATA, "set%d_%s" % (s, name))
-    np.savetxt(base + ".csv", np.vstack(rows), delimiter=",", header=",".join(SCOLS), comments="", fmt="%.8g")
+    buf = io.StringIO()
+    np.savetxt(buf, np.vstack(rows), delimiter=",", header=",".join(SCOLS), comments="", fmt="%.8g")
+    if not keep_committed(base, buf.getvalue(), "set %d %s" % (s, name)):
+        return
+    open(base + ".csv", "w").write(buf.getvalue())
     json.dump(dict(set=s, point=name, area=area, lx=lx, chunks=chunks), open(base + "_chunks.json", "w"), indent=0)
+
+
+def keep_committed(base, txt, label):
+    """A point re-run from its preparation (its restart files lost) must not replace a longer
+    committed series with its shorter prefix. Compares the work/ series with data/'s, row by
+    row as written (%.8g): while work/ is shorter, data/ is kept (False); once it is as long
+    or longer, it replaces data/ (True), with a warning when the rows it has in common with
+    data/ differ (then a different trajectory, not the committed one continued)."""
+    if not os.path.exists(base + ".csv"):
+        return True
+    old = open(base + ".csv").read().splitlines()
+    new = txt.splitlines()
+    n = min(len(old), len(new))
+    diff = next((i for i in range(n) if old[i] != new[i]), None)
+    t = lambda rows: rows[-1].split(",")[0] if len(rows) > 1 else "0"
+    same = "agrees bit for bit with" if diff is None else "DIFFERS (row %d, t = %s) from" % (diff, new[diff].split(",")[0])
+    if len(new) < len(old):
+        print("%s: work/ (to t = %s) %s data/ (to t = %s): data/ kept" % (label, t(new), same, t(old)))
+        return False
+    if diff is not None:
+        print("WARNING %s: work/ (to t = %s) %s data/ (to t = %s): a different trajectory, data/ replaced" %
+              (label, t(new), same, t(old)))
+    elif len(new) > len(old):
+        print("%s: work/ reproduces data/ (to t = %s) bit for bit and continues it to t = %s" % (label, t(old), t(new)))
+    return True
 
 
 def load_point(base):
