@@ -108,6 +108,7 @@ PetscErrorCode NcpInitializePackage()
   PetscCall(add_type("apgd", NcpCreate_APGD));
   PetscCall(add_type("vi", NcpCreate_VI));
   PetscCall(add_type("anderson", NcpCreate_Anderson));
+  PetscCall(add_type("newton", NcpCreate_Newton));
   PetscCall(PetscRegisterFinalize(finalize_package));
   PetscFunctionReturn(0);
 }

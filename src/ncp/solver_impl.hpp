@@ -145,6 +145,7 @@ PetscErrorCode NcpCreate_Colored(NcpSolver);
 PetscErrorCode NcpCreate_APGD(NcpSolver);
 PetscErrorCode NcpCreate_VI(NcpSolver);
 PetscErrorCode NcpCreate_Anderson(NcpSolver);
+PetscErrorCode NcpCreate_Newton(NcpSolver);
 
 // The assembled realisations of the types apgd (impls/apgd/assembled.cpp) and the nlgs
 // family (impls/nlgs/assembled.cpp, fills solve_assembled, map_assembled, report).

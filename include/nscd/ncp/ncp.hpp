@@ -125,6 +125,13 @@ struct SolverOptions {
   // anderson (the wrapping type): the inner sweep type, the window m of the mixing.
   std::string npc_type = "nlgs";
   PetscInt anderson_m = 20;
+  // newton: Armijo halvings before the fallback, nlgs sweeps of a fallback (0: none), the
+  // KSP's relative tolerance min(forcing, error) (0: the KSP's own -cd_newton_ksp_rtol).
+  PetscInt newton_ls_max = 20;
+  PetscInt newton_fallback_sweeps = 20;
+  double newton_forcing = 0.1;
+  PetscBool newton_lu_on_failure = PETSC_TRUE;  // a failed KSP solve: LU (MUMPS) from then on
+  double newton_rho = 0;  // rho of F = r - P_K(r - rho u_hat): > 0 this value, 0: 1 / W_nn per contact
 };
 
 struct SolveStats {

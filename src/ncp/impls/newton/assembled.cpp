@@ -1,0 +1,654 @@
+// The type newton: a semismooth (generalised-Jacobian) Newton method on the natural map of
+// the de Saxce form of the frictional contact problem (Alart-Curnier 1991 and De Saxce-Feng
+// 1998 in the form of Acary-Bremond-Huber, "On solving contact problems with Coulomb
+// friction", 2018), 2D and 3D, on the assembled realisation; its particle realisation
+// (particle.cpp) exports the step's problem and solves it here.
+//
+// Formulation. With u = W r + q, u_hat = u + mu ||u_T|| e_N and one rho_c > 0 per contact,
+//   F(r)_c = r_c - P_K(r_c - rho_c u_hat_c) = 0
+// has exactly the solutions of the problem (K_mu is a cone, so any rho_c > 0 gives the same
+// zeros), and for rho = 1 it is the error measure of every type (assembled_error.cpp). The
+// natural map rather than Alart-Curnier's split normal/tangent map or Fischer-Burmeister:
+// one projection (the cone's closed form, the one the error uses, local2d/3d.hpp), so the
+// Newton residual and the stopping value are the same function up to the scaling rho, and
+// its generalised Jacobian needs only the projection's derivative; FB's smoothing of the
+// second-order cone costs a spectral factorisation per contact for no gain at 1e-10.
+// rho_c = 1 / W_nn(c) (Alart-Curnier practice: the step of a Gauss-Seidel update).
+//
+// Generalised Jacobian (one element of Clarke's), block row c, block column c':
+//   J_cc' = delta_cc' (I - D_c) + rho_c D_c B_c W_cc',  D_c = dP_K(z_c), z_c = r_c - rho_c u_hat_c,
+//   B_c = I + mu e_N s^T (s = (0, u_T / ||u_T||), 0 when u_T = 0: the de Saxce term's derivative),
+// with dP_K = I inside the cone, 0 in its polar, and on the rest (tau = ||z_T||, e = z_T / tau,
+// n' = (mu tau + z_N) / (1 + mu^2)):
+//   dn'/dz_N = 1 / (1 + mu^2), dn'/dz_T = mu e^T / (1 + mu^2),
+//   dt'/dz_N = mu e / (1 + mu^2), dt'/dz_T = mu^2 e e^T / (1 + mu^2) + (mu n' / tau)(I - e e^T)
+// (in 2D the last term vanishes). J is a MATAIJ of block size d with W's block pattern (every
+// block dense), assembled each iteration, solved by KSP with the prefix -cd_newton_ (default
+// GMRES(100), block Jacobi / ILU(0) with a nonzero pivot shift on the blocks: it works on any
+// number of ranks; -cd_newton_ksp_type preonly -cd_newton_pc_type lu
+// -cd_newton_pc_factor_mat_solver_type mumps for a direct solve, MUMPS being in Debian's PETSc).
+// Inexact Newton: the KSP's relative tolerance is min(-cd_newton_forcing, stopping value)
+// (0: KSP's own -cd_newton_ksp_rtol).
+//
+// Globalisation. Armijo backtracking on the merit theta = 0.5 ||F||^2:
+//   ||F(r + t dr)|| <= (1 - 1e-4 t (1 - eta)) ||F(r)||, t = 1, 1/2, ... (-cd_newton_ls_max halvings).
+// When no step is accepted (or KSP fails with a non-finite direction), -cd_newton_fallback_sweeps
+// projected Gauss-Seidel sweeps (the nlgs type's assembled sweep map, its automatic relaxation,
+// stopping at -cd_tol) are run from the current iterate, then Newton goes on (the hybrid of
+// Siconos's NSN/NSGS); -cd_newton_fallback_sweeps 0: a failed line search ends the solve
+// with diverged_breakdown.
+//
+// Stopping: the package's NcpConvergenceTest on the rho = 1 natural map ||F||/||q|| and the
+// Signorini residual (AssembledError: the numbers of nlgs), after every Newton step or fallback;
+// -cd_max_sweeps caps these outer iterations. The report: newton_its, ksp_its, ls_backtracks,
+// fallbacks, fallback_sweeps, ksp_failures.
+#include <petscksp.h>
+
+#include <string>
+
+#include "nscd/base/options.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "../../assembled_op.hpp"
+#include "../../solver_impl.hpp"
+#include "newton.hpp"
+
+namespace nscd {
+
+namespace {
+
+// dP_K(z) (d x d, row-major) of the cone {||t|| <= mu n} at z = (n, t).
+void cone_projection_jacobian(PetscInt d, double mu, const double *z, double *D)
+{
+  std::fill(D, D + d * d, 0.0);
+  const double n = z[0];
+  double tau2 = 0;
+  for (PetscInt a = 1; a < d; ++a) tau2 += z[a] * z[a];
+  const double tau = std::sqrt(tau2);
+  if (tau <= mu * n) {  // inside (the apex included)
+    for (PetscInt a = 0; a < d; ++a) D[a * d + a] = 1;
+    return;
+  }
+  if (mu * tau <= -n) return;  // polar cone: P = 0
+  // tau > 0 here
+  const double k = 1.0 / (1.0 + mu * mu), np = (mu * tau + n) * k;
+  double e[2] = {0, 0};
+  for (PetscInt a = 1; a < d; ++a) e[a - 1] = z[a] / tau;
+  D[0] = k;
+  for (PetscInt a = 1; a < d; ++a) {
+    D[a] = mu * k * e[a - 1];
+    D[a * d] = mu * k * e[a - 1];
+    for (PetscInt b = 1; b < d; ++b) {
+      const double ee = e[a - 1] * e[b - 1];
+      D[a * d + b] = mu * mu * k * ee + (d == 3 ? mu * np / tau * ((a == b ? 1.0 : 0.0) - ee) : 0.0);
+    }
+  }
+}
+
+struct Newton {
+  const AssembledProblem *P = nullptr;
+  PetscInt d = 0, nb = 0;
+  // W's owned block rows: contact c's blocks [bptr[c], bptr[c+1]), global block column bcol[k],
+  // dense d x d values at bval[k d^2]; bdiag[c]: the index of its diagonal block.
+  std::vector<PetscInt> bptr, bcol, bdiag;
+  std::vector<double> bval, rho;
+  Mat J = nullptr;
+  KSP ksp = nullptr, ksp_lu = nullptr;  // ksp_lu: after a failure of ksp (lu_on_failure)
+  Vec u = nullptr, F = nullptr, dx = nullptr, rt = nullptr, ut = nullptr, Ft = nullptr;
+
+  ~Newton()
+  {
+    MatDestroy(&J);
+    KSPDestroy(&ksp);
+    KSPDestroy(&ksp_lu);
+    for (Vec *v : {&u, &F, &dx, &rt, &ut, &Ft}) VecDestroy(v);
+  }
+
+  PetscErrorCode setup(const AssembledProblem &A, double rho_fixed)
+  {
+    PetscFunctionBeginUser;
+    P = &A;
+    d = A.dim; nb = A.n_owned();
+    PetscInt rstart, rend;
+    PetscCall(MatGetOwnershipRange(A.W, &rstart, &rend));
+    PetscCheck(rend - rstart == nb * d && rstart == A.cstart * d, A.comm, PETSC_ERR_ARG_SIZ, "newton: W rows do not match the contacts");
+    bptr.assign(nb + 1, 0);
+    bcol.clear(); bval.clear(); bdiag.assign(nb, -1);
+    std::vector<PetscInt> dnnz(nb, 0), onnz(nb, 0);
+    for (PetscInt c = 0; c < nb; ++c) {
+      std::map<PetscInt, std::vector<double>> blocks;
+      blocks[A.cstart + c].assign(d * d, 0.0);  // J always has the diagonal block
+      for (PetscInt a = 0; a < d; ++a) {
+        PetscInt nc;
+        const PetscInt *cols;
+        const PetscScalar *vals;
+        PetscCall(MatGetRow(A.W, rstart + c * d + a, &nc, &cols, &vals));
+        for (PetscInt k = 0; k < nc; ++k) {
+          std::vector<double> &b = blocks[cols[k] / d];
+          if (b.empty()) b.assign(d * d, 0.0);
+          b[a * d + cols[k] % d] += PetscRealPart(vals[k]);
+        }
+        PetscCall(MatRestoreRow(A.W, rstart + c * d + a, &nc, &cols, &vals));
+      }
+      for (const auto &kv : blocks) {
+        if (kv.first == A.cstart + c) bdiag[c] = (PetscInt)bcol.size();
+        bcol.push_back(kv.first);
+        bval.insert(bval.end(), kv.second.begin(), kv.second.end());
+        if (kv.first >= A.cstart && kv.first < A.cend) ++dnnz[c];
+        else ++onnz[c];
+      }
+      bptr[c + 1] = (PetscInt)bcol.size();
+      const double wnn = bval[(size_t)bdiag[c] * d * d];
+      rho.push_back(rho_fixed > 0 ? rho_fixed : wnn > 0 ? 1.0 / wnn : 1.0);
+    }
+    PetscCall(MatCreate(A.comm, &J));
+    PetscCall(MatSetSizes(J, nb * d, nb * d, PETSC_DETERMINE, PETSC_DETERMINE));
+    PetscCall(MatSetType(J, MATAIJ));
+    PetscCall(MatSetBlockSize(J, d));
+    PetscCall(MatXAIJSetPreallocation(J, d, dnnz.data(), onnz.data(), nullptr, nullptr));
+    PetscCall(MatSetOption(J, MAT_NEW_NONZERO_ALLOCATION_ERR, PETSC_TRUE));
+    for (Vec *v : {&u, &F, &dx, &rt, &ut, &Ft}) PetscCall(VecDuplicate(A.q, v));
+    PetscFunctionReturn(0);
+  }
+
+  // u = W r + q, F = r - P_K(r - rho u_hat), *norm = ||F|| (collective).
+  PetscErrorCode eval(Vec r, Vec uo, Vec Fo, double *norm)
+  {
+    PetscFunctionBeginUser;
+    PetscCall(MatMultAdd(P->W, r, P->q, uo));
+    const PetscScalar *ra, *ua, *ma;
+    PetscScalar *fa;
+    PetscCall(VecGetArrayRead(r, &ra));
+    PetscCall(VecGetArrayRead(uo, &ua));
+    PetscCall(VecGetArrayRead(P->mu, &ma));
+    PetscCall(VecGetArray(Fo, &fa));
+    double loc = 0;
+    for (PetscInt c = 0; c < nb; ++c) {
+      const double *rc = ra + c * d, *uc = ua + c * d;
+      double z[3], nut = 0;
+      for (PetscInt a = 1; a < d; ++a) nut += uc[a] * uc[a];
+      nut = std::sqrt(nut);
+      z[0] = rc[0] - rho[c] * (uc[0] + ma[c] * nut);
+      for (PetscInt a = 1; a < d; ++a) z[a] = rc[a] - rho[c] * uc[a];
+      project(d, ma[c], z);
+      for (PetscInt a = 0; a < d; ++a) {
+        fa[c * d + a] = rc[a] - z[a];
+        loc += (rc[a] - z[a]) * (rc[a] - z[a]);
+      }
+    }
+    PetscCall(VecRestoreArrayRead(r, &ra));
+    PetscCall(VecRestoreArrayRead(uo, &ua));
+    PetscCall(VecRestoreArrayRead(P->mu, &ma));
+    PetscCall(VecRestoreArray(Fo, &fa));
+    double g;
+    PetscCallMPI(MPI_Allreduce(&loc, &g, 1, MPI_DOUBLE, MPI_SUM, P->comm));
+    *norm = std::sqrt(g);
+    PetscFunctionReturn(0);
+  }
+
+  // J at (r, u) (u = W r + q).
+  PetscErrorCode jacobian(Vec r, Vec uv)
+  {
+    PetscFunctionBeginUser;
+    const PetscScalar *ra, *ua, *ma;
+    PetscCall(VecGetArrayRead(r, &ra));
+    PetscCall(VecGetArrayRead(uv, &ua));
+    PetscCall(VecGetArrayRead(P->mu, &ma));
+    std::vector<double> vals;
+    std::vector<PetscInt> cols;
+    for (PetscInt c = 0; c < nb; ++c) {
+      const double *rc = ra + c * d, *uc = ua + c * d, mu = ma[c];
+      double nut = 0;
+      for (PetscInt a = 1; a < d; ++a) nut += uc[a] * uc[a];
+      nut = std::sqrt(nut);
+      double z[3], D[9], B[9] = {0}, M[9];
+      z[0] = rc[0] - rho[c] * (uc[0] + mu * nut);
+      for (PetscInt a = 1; a < d; ++a) z[a] = rc[a] - rho[c] * uc[a];
+      cone_projection_jacobian(d, mu, z, D);
+      for (PetscInt a = 0; a < d; ++a) B[a * d + a] = 1;
+      if (nut > 0)
+        for (PetscInt a = 1; a < d; ++a) B[a] = mu * uc[a] / nut;
+      // M = rho D B
+      for (PetscInt i = 0; i < d; ++i)
+        for (PetscInt j = 0; j < d; ++j) {
+          double s = 0;
+          for (PetscInt k = 0; k < d; ++k) s += D[i * d + k] * B[k * d + j];
+          M[i * d + j] = rho[c] * s;
+        }
+      const PetscInt nblk = bptr[c + 1] - bptr[c];
+      cols.assign(bcol.begin() + bptr[c], bcol.begin() + bptr[c + 1]);
+      vals.assign((size_t)nblk * d * d, 0.0);
+      const PetscInt ld = nblk * d;  // row-oriented: d rows of nblk*d values
+      for (PetscInt b = 0; b < nblk; ++b) {
+        const double *Wb = bval.data() + (size_t)(bptr[c] + b) * d * d;
+        const bool diag = bptr[c] + b == bdiag[c];
+        for (PetscInt i = 0; i < d; ++i)
+          for (PetscInt j = 0; j < d; ++j) {
+            double s = 0;
+            for (PetscInt k = 0; k < d; ++k) s += M[i * d + k] * Wb[k * d + j];
+            if (diag) s += (i == j ? 1.0 : 0.0) - D[i * d + j];
+            vals[i * ld + b * d + j] = s;
+          }
+      }
+      const PetscInt row = P->cstart + c;
+      PetscCall(MatSetValuesBlocked(J, 1, &row, nblk, cols.data(), vals.data(), INSERT_VALUES));
+    }
+    PetscCall(VecRestoreArrayRead(r, &ra));
+    PetscCall(VecRestoreArrayRead(uv, &ua));
+    PetscCall(VecRestoreArrayRead(P->mu, &ma));
+    PetscCall(MatAssemblyBegin(J, MAT_FINAL_ASSEMBLY));
+    PetscCall(MatAssemblyEnd(J, MAT_FINAL_ASSEMBLY));
+    PetscFunctionReturn(0);
+  }
+};
+
+// The KSP of the Newton steps: prefix <S's prefix>newton_, GMRES(100) with block Jacobi /
+// ILU(0) by default; a nonzero-pivot shift on the factor of the blocks (or of a direct LU)
+// unless the options choose one (hyperstatic problems have singular W, so singular J).
+PetscErrorCode ksp_create(NcpSolver S, const AssembledProblem &P, KSP *ksp)
+{
+  PetscFunctionBeginUser;
+  const std::string pre = S->prefix + "newton_";
+  PetscCall(KSPCreate(P.comm, ksp));
+  PetscCall(KSPSetOptionsPrefix(*ksp, pre.c_str()));
+  PetscCall(KSPSetType(*ksp, KSPGMRES));
+  PetscCall(KSPGMRESSetRestart(*ksp, 100));
+  PetscCall(KSPSetTolerances(*ksp, 1e-8, 1e-300, PETSC_DEFAULT, 1000));
+  PC pc;
+  PetscCall(KSPGetPC(*ksp, &pc));
+  PetscCall(PCSetType(pc, PCBJACOBI));
+  PetscCall(KSPSetFromOptions(*ksp));
+  PetscFunctionReturn(0);
+}
+
+// After the first KSPSetUp: the shift on every factorisation the PC does (blocks of bjacobi /
+// asm, or the PC itself), unless -<pre>[sub_]pc_factor_shift_type is given.
+PetscErrorCode ksp_shift(NcpSolver S, KSP ksp)
+{
+  PetscFunctionBeginUser;
+  const std::string pre = "-" + S->prefix + "newton_";
+  PetscBool set_sub = PETSC_FALSE, set_top = PETSC_FALSE;
+  PetscCall(PetscOptionsHasName(nullptr, nullptr, (pre + "sub_pc_factor_shift_type").c_str(), &set_sub));
+  PetscCall(PetscOptionsHasName(nullptr, nullptr, (pre + "pc_factor_shift_type").c_str(), &set_top));
+  PC pc;
+  PetscCall(KSPGetPC(ksp, &pc));
+  PetscBool bj, as, fac;
+  PetscCall(PetscObjectTypeCompare((PetscObject)pc, PCBJACOBI, &bj));
+  PetscCall(PetscObjectTypeCompare((PetscObject)pc, PCASM, &as));
+  if ((bj || as) && !set_sub) {
+    PetscInt nl, first;
+    KSP *sub;
+    if (bj) PetscCall(PCBJacobiGetSubKSP(pc, &nl, &first, &sub));
+    else PetscCall(PCASMGetSubKSP(pc, &nl, &first, &sub));
+    for (PetscInt k = 0; k < nl; ++k) {
+      PC spc;
+      PetscCall(KSPGetPC(sub[k], &spc));
+      PetscCall(PetscObjectTypeCompareAny((PetscObject)spc, &fac, PCILU, PCLU, PCICC, PCCHOLESKY, ""));
+      if (fac) PetscCall(PCFactorSetShiftType(spc, MAT_SHIFT_NONZERO));
+    }
+  } else if (!set_top) {
+    PetscCall(PetscObjectTypeCompareAny((PetscObject)pc, &fac, PCILU, PCICC, ""));
+    if (fac) PetscCall(PCFactorSetShiftType(pc, MAT_SHIFT_NONZERO));
+  }
+  PetscFunctionReturn(0);
+}
+
+// The direct solver a failed KSP falls back to: prefix <S's prefix>newton_lu_, preonly + LU,
+// MUMPS with its null-pivot detection (ICNTL(24) = 1: a hyperstatic J is singular, and
+// MUMPS then returns one solution of the consistent part) where PETSc has MUMPS, else
+// PETSc's LU with a nonzero-pivot shift (one rank only).
+PetscErrorCode ksp_lu_create(NcpSolver S, const AssembledProblem &P, Mat J, KSP *ksp)
+{
+  PetscFunctionBeginUser;
+  const std::string pre = S->prefix + "newton_lu_";
+  PetscCall(KSPCreate(P.comm, ksp));
+  PetscCall(KSPSetOptionsPrefix(*ksp, pre.c_str()));
+  PetscCall(KSPSetType(*ksp, KSPPREONLY));
+  PC pc;
+  PetscCall(KSPGetPC(*ksp, &pc));
+  PetscCall(PCSetType(pc, PCLU));
+#if defined(PETSC_HAVE_MUMPS)
+  PetscCall(PCFactorSetMatSolverType(pc, MATSOLVERMUMPS));
+#else
+  PetscCall(PCFactorSetShiftType(pc, MAT_SHIFT_NONZERO));
+#endif
+  PetscCall(KSPSetOperators(*ksp, J, J));
+  PetscCall(KSPSetFromOptions(*ksp));
+#if defined(PETSC_HAVE_MUMPS)
+  {
+    MatSolverType t;
+    PetscBool mumps, set;
+    PetscCall(PCFactorGetMatSolverType(pc, &t));
+    PetscCall(PetscStrcmp(t, MATSOLVERMUMPS, &mumps));
+    PetscCall(PetscOptionsHasName(nullptr, nullptr, ("-" + pre + "mat_mumps_icntl_24").c_str(), &set));
+    if (mumps && !set) {
+      Mat F;
+      PetscCall(PCFactorSetUpMatSolverType(pc));
+      PetscCall(PCFactorGetMatrix(pc, &F));
+      PetscCall(MatMumpsSetIcntl(F, 24, 1));
+    }
+  }
+#endif
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Vec u, AssembledSolveResult *res)
+{
+  const SolverOptions &o = S->opt;
+  NewtonData *nd = static_cast<NewtonData *>(S->data);
+  PetscFunctionBeginUser;
+  nd->last = NewtonStats();
+  NewtonStats &st = nd->last;
+  NcpConvergenceTest test(o, 0, 0);
+  NcpReason reason = NcpReason::Iterating;
+  if (P.n_contacts == 0) {
+    res->reason = NcpReason::ConvergedEmpty;
+    nd->solved = true;
+    PetscFunctionReturn(0);
+  }
+  // Start in the cones (a warm start from elsewhere may not be).
+  {
+    PetscScalar *ra;
+    const PetscScalar *ma;
+    PetscCall(VecGetArray(r, &ra));
+    PetscCall(VecGetArrayRead(P.mu, &ma));
+    for (PetscInt c = 0; c < P.n_owned(); ++c) project(P.dim, ma[c], ra + c * P.dim);
+    PetscCall(VecRestoreArray(r, &ra));
+    PetscCall(VecRestoreArrayRead(P.mu, &ma));
+  }
+  Newton N;
+  PetscCall(N.setup(P, o.newton_rho));
+  PetscCall(ksp_create(S, P, &N.ksp));
+  // The fallback: the nlgs sweep map and a solver object of type nlgs that drives it for
+  // fallback_sweeps sweeps (its automatic relaxation; stops at -cd_tol).
+  NcpSolver G = nullptr;
+  std::unique_ptr<NcpSweepMap> map;
+  std::vector<double> xbuf;
+  if (o.newton_fallback_sweeps > 0) {
+    PetscCall(NcpSolverCreate(P.comm, &G));
+    SolverOptions go = o;
+    go.type = "nlgs";
+    go.max_sweeps = o.newton_fallback_sweeps;
+    go.min_sweeps = 1;
+    go.monitor = PETSC_FALSE;
+    PetscCall(NcpSolverSetOptions(G, go));
+    G->inner = true;
+    NcpSweepMap *m = nullptr;
+    PetscCall(G->ops.map_assembled(G, P, r, &m));
+    map.reset(m);
+    xbuf.resize(m->n);
+  }
+  char note[256];
+  double normF;
+  PetscCall(N.eval(r, N.u, N.F, &normF));
+  NcpError e;
+  PetscCall(AssembledError(P, r, &e));
+  PetscInt it = 0;
+  reason = test.check(it, e.error, e.signorini);
+  {
+    NcpMonitorInfo info;
+    info.sweep = 0;
+    info.error = e.stop_value();
+    PetscCall(NcpSolverMonitor(S, info));
+  }
+  bool ksp_shift_done = false;
+  const PetscInt kStall = 10;
+  double best = e.stop_value(), ref = best;
+  PetscInt since = 0, consecutive = 0;
+  Vec rbest;
+  PetscCall(VecDuplicate(r, &rbest));
+  PetscCall(VecCopy(r, rbest));
+  while (reason == NcpReason::Iterating) {
+    ++it;
+    bool accepted = false;
+    // Newton step J dr = -F.
+    PetscCall(N.jacobian(r, N.u));
+    double eta = 0;
+    KSPConvergedReason kr = KSP_CONVERGED_ITERATING;
+    PetscReal ndx = 0;
+    for (int attempt = 0; attempt < 2; ++attempt) {
+      KSP ksp = N.ksp_lu ? N.ksp_lu : N.ksp;
+      PetscCall(KSPSetOperators(ksp, N.J, N.J));
+      if (!N.ksp_lu) {
+        if (o.newton_forcing > 0) {
+          eta = std::min(o.newton_forcing, std::max(e.stop_value(), 1e-14));
+          PetscCall(KSPSetTolerances(ksp, eta, 1e-300, PETSC_DEFAULT, PETSC_DEFAULT));
+        } else {
+          PetscReal rtol;
+          PetscCall(KSPGetTolerances(ksp, &rtol, nullptr, nullptr, nullptr));
+          eta = rtol;
+        }
+        if (!ksp_shift_done) {
+          PetscCall(KSPSetUp(ksp));
+          PetscCall(ksp_shift(S, ksp));
+          ksp_shift_done = true;
+        }
+      } else eta = 0;
+      PetscCall(VecScale(N.F, -1.0));
+      PetscCall(VecSet(N.dx, 0.0));
+      PetscCall(KSPSolve(ksp, N.F, N.dx));
+      PetscCall(VecScale(N.F, -1.0));
+      PetscInt kits;
+      PetscCall(KSPGetConvergedReason(ksp, &kr));
+      PetscCall(KSPGetIterationNumber(ksp, &kits));
+      st.ksp_its += kits;
+      PetscCall(VecNorm(N.dx, NORM_2, &ndx));
+      if (kr >= 0) break;
+      ++st.ksp_failures;
+      PetscCall(PetscSNPrintf(note, sizeof note, "newton %" PetscInt_FMT ": KSP %s after %" PetscInt_FMT " its%s", it, KSPConvergedReasons[kr], kits,
+                              !N.ksp_lu && o.newton_lu_on_failure ? ": LU from now on" : ""));
+      PetscCall(NcpSolverMonitorNote(S, it, note));
+      if (N.ksp_lu || !o.newton_lu_on_failure) break;
+      PetscCall(ksp_lu_create(S, P, N.J, &N.ksp_lu));
+      st.lu = 1;
+    }
+    if (std::isfinite(ndx)) {
+      // Armijo backtracking on ||F||; a failed KSP's direction is tried too (eta_eff = 1 then
+      // asks only for a decrease).
+      const double eta_eff = kr < 0 ? 1.0 : std::min(eta, 1.0);
+      double t = 1;
+      for (PetscInt ls = 0; ls <= o.newton_ls_max; ++ls) {
+        PetscCall(VecWAXPY(N.rt, t, N.dx, r));
+        double nt;
+        PetscCall(N.eval(N.rt, N.ut, N.Ft, &nt));
+        if (std::isfinite(nt) && nt <= (1 - 1e-4 * t * (1 - eta_eff)) * normF && (nt < normF || normF == 0)) {
+          accepted = true;
+          PetscCall(VecCopy(N.rt, r));
+          PetscCall(VecCopy(N.ut, N.u));
+          PetscCall(VecCopy(N.Ft, N.F));
+          normF = nt;
+          break;
+        }
+        if (ls < o.newton_ls_max) {
+          t *= 0.5;
+          ++st.ls_backtracks;
+        }
+      }
+    }
+    // The hybrid's guards on the stopping value v (the error every type reports): an accepted
+    // step whose v exceeds 10 x the best (the merit is rho-weighted, v is not), or
+    // kStall accepted steps without halving v, count as failures like a failed line search.
+    bool fallback = !accepted;
+    const char *why = "no descent";
+    if (accepted) {
+      ++st.newton_its;
+      PetscCall(AssembledError(P, r, &e));
+      const double v = e.stop_value();
+      if (!(v <= 10 * best)) {
+        fallback = true;
+        why = "error above 10 x its best";
+      } else if (v <= 0.5 * ref) {
+        ref = v;
+        since = 0;
+        consecutive = 0;
+      } else if (++since >= kStall) {
+        fallback = true;
+        why = "stalled";
+      }
+      if (v < best) {
+        best = v;
+        PetscCall(VecCopy(r, rbest));
+      }
+    }
+    if (fallback && G) {
+      // Projected Gauss-Seidel sweeps from the best iterate (twice as many after every
+      // consecutive failure), then Newton again.
+      ++st.fallbacks;
+      const PetscInt sweeps = o.newton_fallback_sweeps << std::min<PetscInt>(consecutive, 6);
+      ++consecutive;
+      since = 0;
+      G->opt.max_sweeps = sweeps;
+      {
+        const PetscScalar *ra;
+        PetscCall(VecGetArrayRead(rbest, &ra));
+        std::copy(ra, ra + map->n, xbuf.begin());
+        PetscCall(VecRestoreArrayRead(rbest, &ra));
+      }
+      PetscCall(map->set(xbuf.data()));
+      NcpFixedPointStats fp;
+      PetscCall(NcpFixedPointSolve(G, *map, 0, &fp));
+      st.fallback_sweeps += fp.sweeps;
+      map->get(xbuf.data());
+      {
+        PetscScalar *ra;
+        PetscCall(VecGetArray(r, &ra));
+        std::copy(xbuf.begin(), xbuf.end(), ra);
+        PetscCall(VecRestoreArray(r, &ra));
+      }
+      PetscCall(N.eval(r, N.u, N.F, &normF));
+      PetscCall(AssembledError(P, r, &e));
+      if (e.stop_value() < best) {
+        best = e.stop_value();
+        PetscCall(VecCopy(r, rbest));
+      }
+      ref = std::min(ref, e.stop_value());
+      PetscCall(PetscSNPrintf(note, sizeof note, "newton %" PetscInt_FMT ": %s, %" PetscInt_FMT " nlgs sweeps", it, why, fp.sweeps));
+      PetscCall(NcpSolverMonitorNote(S, it, note));
+    } else if (fallback) {
+      PetscCall(PetscSNPrintf(note, sizeof note, "newton %" PetscInt_FMT ": %s and no fallback (-%snewton_fallback_sweeps 0)", it, why, S->prefix.c_str()));
+      PetscCall(NcpSolverMonitorNote(S, it, note));
+      PetscCall(PetscInfo(nullptr, "%s\n", note));
+      if (!accepted) reason = NcpReason::DivergedBreakdown;
+    }
+    NcpMonitorInfo info;
+    info.sweep = it;
+    info.error = e.stop_value();
+    PetscCall(NcpSolverMonitor(S, info));
+    if (reason == NcpReason::Iterating) reason = test.check(it, e.error, e.signorini);
+  }
+  // The best iterate (by the stopping value) is returned.
+  if (best < e.stop_value()) PetscCall(VecCopy(rbest, r));
+  PetscCall(VecDestroy(&rbest));
+  st.iterations = it;
+  PetscCall(AssembledComputeU(P, r, u));
+  res->sweeps = it;
+  res->reason = reason;
+  nd->solved = true;
+  if (G) {
+    map.reset();
+    PetscCall(NcpSolverDestroy(&G));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
+{
+  SolverOptions &o = S->opt;
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscOptionsHeadBegin(PetscOptionsObject, "newton options (the linear solver: -cd_newton_ksp_type, -cd_newton_pc_type, ...)");
+  PetscCall(NscdOptionsInt("-newton_ls_max", "newton: Armijo halvings of the step before the fallback", "NcpSolverSetFromOptions", o.newton_ls_max, &o.newton_ls_max, &set));
+  PetscCall(NscdOptionsInt("-newton_fallback_sweeps", "newton: nlgs sweeps when the line search fails (0: no fallback, the solve ends as diverged_breakdown)", "NcpSolverSetFromOptions", o.newton_fallback_sweeps, &o.newton_fallback_sweeps, &set));
+  PetscCall(PetscOptionsBool("-newton_lu_on_failure", "newton: after a failed KSP solve, a direct LU (MUMPS, null-pivot detection; options -cd_newton_lu_) for the rest of the solve", "NcpSolverSetFromOptions", o.newton_lu_on_failure, &o.newton_lu_on_failure, &set));
+  PetscCall(NscdOptionsReal("-newton_rho", "newton: rho of F = r - P_K(r - rho u_hat) (0: 1 / W_nn of each contact)", "NcpSolverSetFromOptions", o.newton_rho, &o.newton_rho, &set));
+  PetscCall(NscdOptionsReal("-newton_forcing", "newton: KSP relative tolerance min(forcing, error) (0: -cd_newton_ksp_rtol)", "NcpSolverSetFromOptions", o.newton_forcing, &o.newton_forcing, &set));
+  PetscOptionsHeadEnd();
+  PetscCheck(o.newton_ls_max >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%snewton_ls_max must be >= 0", S->prefix.c_str());
+  PetscCheck(o.newton_fallback_sweeps >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%snewton_fallback_sweeps must be >= 0", S->prefix.c_str());
+  PetscCheck(o.newton_rho >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%snewton_rho must be >= 0", S->prefix.c_str());
+  PetscCheck(o.newton_forcing >= 0 && o.newton_forcing < 1, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%snewton_forcing must lie in [0, 1)", S->prefix.c_str());
+  PetscFunctionReturn(0);
+}
+
+// The KSP options (-cd_newton_ksp_*, -cd_newton_pc_*, -cd_newton_sub_*, -cd_newton_lu_*, a
+// solver's -cd_newton_mat_*) are read by KSPSetFromOptions and PCSetUp during the solve, after
+// the apps' check for unused -cd_ options: a KSP set from them now reads the top-level ones
+// (a bad type fails here), and the rest are marked as used.
+PetscErrorCode setfromoptions_after(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  KSP ksp;
+  PetscCall(KSPCreate(S->comm, &ksp));
+  PetscCall(KSPSetOptionsPrefix(ksp, (S->prefix + "newton_").c_str()));
+  PetscCall(KSPSetFromOptions(ksp));
+  PetscCall(KSPDestroy(&ksp));
+  PetscInt n = 0;
+  char **names = nullptr, **values = nullptr;
+  PetscCall(PetscOptionsLeftGet(nullptr, &n, &names, &values));
+  const std::string pre = S->prefix + "newton_";
+  std::vector<std::string> left;
+  for (PetscInt i = 0; i < n; ++i)
+    if (std::string(names[i]).compare(0, pre.size(), pre) == 0) left.push_back("-" + std::string(names[i]));
+  PetscCall(PetscOptionsLeftRestore(nullptr, &n, &names, &values));
+  for (const std::string &nm : left) {
+    PetscBool has;
+    PetscCall(PetscOptionsHasName(nullptr, nullptr, nm.c_str(), &has));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode view(NcpSolver S, PetscViewer v)
+{
+  const SolverOptions &o = S->opt;
+  PetscFunctionBeginUser;
+  PetscCall(PetscViewerASCIIPrintf(v, "  newton: natural map (de Saxce), rho = 1/W_nn; ls_max %" PetscInt_FMT " fallback_sweeps %" PetscInt_FMT " forcing %g lu_on_failure %s (KSP: -%snewton_ksp_view)\n",
+                                   o.newton_ls_max, o.newton_fallback_sweeps, o.newton_forcing, o.newton_lu_on_failure ? "true" : "false", S->prefix.c_str()));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode report(NcpSolver S, std::vector<NcpReportField> *f)
+{
+  const NewtonData *d = static_cast<NewtonData *>(S->data);
+  PetscFunctionBeginUser;
+  if (!d->solved) PetscFunctionReturn(0);
+  const NewtonStats &s = d->last;
+  f->push_back({"newton_its", (double)s.newton_its, true});
+  f->push_back({"ksp_its", (double)s.ksp_its, true});
+  f->push_back({"ls_backtracks", (double)s.ls_backtracks, true});
+  f->push_back({"fallbacks", (double)s.fallbacks, true});
+  f->push_back({"fallback_sweeps", (double)s.fallback_sweeps, true});
+  f->push_back({"ksp_failures", (double)s.ksp_failures, true});
+  f->push_back({"lu", (double)s.lu, true});
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode destroy(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  delete static_cast<NewtonData *>(S->data);
+  S->data = nullptr;
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode NcpCreate_Newton(NcpSolver S)
+{
+  PetscFunctionBeginUser;
+  S->data = new NewtonData;
+  S->ops.setfromoptions = setfromoptions;
+  S->ops.setfromoptions_after = setfromoptions_after;
+  S->ops.solve_assembled = solve_assembled;
+  S->ops.solve_particle = NcpNewtonSolveParticle;
+  S->ops.view = view;
+  S->ops.report = report;
+  S->ops.destroy = destroy;
+  PetscFunctionReturn(0);
+}
+
+} // namespace nscd
