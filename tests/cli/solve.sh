@@ -21,6 +21,8 @@ if d["solver"] == "anderson":
     assert all(k in d for k in ("npc_solver", "omega", "anderson", "anderson_restarts", "anderson_races", "anderson_off_sweep")), d
 if d["solver"] in ("nlgs", "jacobi"):
     assert "omega" in d and "anderson" not in d, d
+if d["solver"] == "newton":
+    assert all(k in d for k in ("newton_its", "ksp_its", "ls_backtracks", "fallbacks", "fallback_sweeps", "ksp_failures", "lu")), d
 assert d["reason"] == "converged_tol", d["reason"]
 assert d["status"] == "converged" and d["error"] <= float(sys.argv[1]), (d["status"], d["error"])
 assert d["ranks"] == int(sys.argv[2])
@@ -36,6 +38,23 @@ for np in 1 3; do
   check $np fc3d-fclib-boxes-stack-48.hdf5 anderson 1e-6
   check $np fc3d-fclib-boxes-stack-48.hdf5 "anderson -cd_npc_solver_type jacobi -cd_anderson_m 20" 1e-6
 done
+# newton to 1e-10 on every file (1 and 3 ranks), its KSP options accepted under -cd_options_strict.
+for np in 1 3; do
+  for f in fc2d-siconos-problem00031.hdf5 fc2d-siconos-problem00071.hdf5 fc3d-fclib-boxes-stack-48.hdf5 fc3d-lmgc90-periobox-60.hdf5; do
+    check $np $f newton 1e-10
+  done
+  check $np fc2d-siconos-problem00071.hdf5 "newton -cd_newton_ksp_type preonly -cd_newton_pc_type lu -cd_newton_pc_factor_mat_solver_type mumps" 1e-10
+done
+# newton stopped by its cap says so: status max_sweeps, reason diverged_max_sweeps, error above tol.
+out=$("$S" "$D/fc3d-fclib-boxes-stack-48.hdf5" -cd_solver_type newton -cd_tol 1e-10 -cd_max_sweeps 2 2>&1 | tail -1)
+echo "$out" | /usr/bin/python3 -c '
+import json, sys
+d = json.loads(sys.stdin.read())
+assert d["status"] == "max_sweeps" and d["reason"] == "diverged_max_sweeps" and d["sweeps"] == 2 and d["error"] > 1e-10, d
+print("ok: newton capped at 2 iterations reports max_sweeps, error %.2e" % d["error"])' || { echo "FAIL: newton max_sweeps: $out"; fail=1; }
+h=$("$S" -help -cd_solver_type newton 2>&1)
+echo "$h" | grep -q -- "-cd_newton_ls_max" && echo "$h" | grep -q -- "-cd_newton_fallback_sweeps" && ! echo "$h" | grep -q -- "-cd_anderson_m" \
+  || { echo "FAIL: -help of newton"; fail=1; }
 # Save, then restart from the saved solution: converged at once.
 "$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_tol 1e-10 -cd_save "$T/sol.hdf5" > /dev/null || { echo "FAIL: save"; fail=1; }
 h5dump -d /solution/r "$T/sol.hdf5" > /dev/null || { echo "FAIL: /solution/r missing"; fail=1; }
@@ -54,7 +73,9 @@ echo "$v" | grep -q "solver anderson" && echo "$v" | grep -q "solver jacobi" && 
 # Bad input.
 for args in "/nonexistent.hdf5" "$D/README.md" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type nosuch" "$D/fc2d-siconos-problem00031.hdf5 -cd_tol -1" \
     "$D/fc2d-siconos-problem00031.hdf5 -cd_npc_solver_type anderson" "$D/fc2d-siconos-problem00031.hdf5 -cd_npc_solver_type apgd" \
-    "$D/fc2d-siconos-problem00031.hdf5 -cd_anderson_m 0" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type mixed"; do
+    "$D/fc2d-siconos-problem00031.hdf5 -cd_anderson_m 0" "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type mixed" \
+    "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type newton -cd_newton_forcing 2" \
+    "$D/fc2d-siconos-problem00031.hdf5 -cd_solver_type newton -cd_newton_ksp_type nosuch"; do
   out=$($S $args 2>&1); rc=$?
   if [ $rc -eq 0 ] || ! echo "$out" | grep -q "nscd-solve: error:"; then echo "FAIL: nscd-solve $args: rc=$rc $out" | head -3; fail=1; else echo "ok: rejected $args"; fi
 done

@@ -132,6 +132,7 @@ struct SolverOptions {
   double newton_forcing = 0.1;
   PetscBool newton_lu_on_failure = PETSC_TRUE;  // a failed KSP solve: LU (MUMPS) from then on
   double newton_rho = 0;  // rho of F = r - P_K(r - rho u_hat): > 0 this value, 0: 1 / W_nn per contact
+  std::string newton_formulation = "ac";  // ac (Alart-Curnier) or natural (the natural map, de Saxce)
 };
 
 struct SolveStats {

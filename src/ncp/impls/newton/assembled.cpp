@@ -90,13 +90,80 @@ void cone_projection_jacobian(PetscInt d, double mu, const double *z, double *D)
   }
 }
 
+// One contact's residual F_c and, when A and M are given, its generalised Jacobian in the form
+// J_cc' = delta_cc' A + M W_cc' (A, M: d x d, row-major).
+// Natural map (ac = false): F = r - P_K(z), z = r - rho u_hat; A = I - D, M = rho D B.
+// Alart-Curnier (ac = true), with x_N = r_N - rho u_N, p_N = max(0, x_N), x_T = r_T - rho_t u_T:
+//   F_N = r_N - p_N,  F_T = r_T - P_B(mu p_N)(x_T)  (B(R): the disk/segment of radius R);
+//   h = [x_N > 0]; P_B(R)(x) = x inside (Dx = I, dR = 0), else R x/|x| (Dx = R/|x| (I - e e^T),
+//   dR = e = x/|x|); A = [[1 - h, 0], [-mu h dR, I - Dx]], M = [[h rho, 0], [mu h rho dR, rho_t Dx]].
+inline void contact_residual(PetscInt d, bool ac, double mu, double rho, double rho_t, const double *r, const double *u,
+                             double *F, double *A, double *M)
+{
+  if (!ac) {
+    double nut = 0;
+    for (PetscInt a = 1; a < d; ++a) nut += u[a] * u[a];
+    nut = std::sqrt(nut);
+    double z[3], p[3];
+    z[0] = r[0] - rho * (u[0] + mu * nut);
+    for (PetscInt a = 1; a < d; ++a) z[a] = r[a] - rho * u[a];
+    for (PetscInt a = 0; a < d; ++a) p[a] = z[a];
+    project(d, mu, p);
+    for (PetscInt a = 0; a < d; ++a) F[a] = r[a] - p[a];
+    if (!A) return;
+    double D[9], B[9] = {0};
+    cone_projection_jacobian(d, mu, z, D);
+    for (PetscInt a = 0; a < d; ++a) B[a * d + a] = 1;
+    if (nut > 0)
+      for (PetscInt a = 1; a < d; ++a) B[a] = mu * u[a] / nut;
+    for (PetscInt i = 0; i < d; ++i)
+      for (PetscInt j = 0; j < d; ++j) {
+        double sum = 0;
+        for (PetscInt k = 0; k < d; ++k) sum += D[i * d + k] * B[k * d + j];
+        M[i * d + j] = rho * sum;
+        A[i * d + j] = (i == j ? 1.0 : 0.0) - D[i * d + j];
+      }
+    return;
+  }
+  const double xn = r[0] - rho * u[0], pn = std::max(0.0, xn), R = mu * pn;
+  const double h = xn > 0 ? 1.0 : 0.0;
+  F[0] = r[0] - pn;
+  double x[2] = {0, 0}, nx = 0;
+  for (PetscInt a = 1; a < d; ++a) {
+    x[a - 1] = r[a] - rho_t * u[a];
+    nx += x[a - 1] * x[a - 1];
+  }
+  nx = std::sqrt(nx);
+  const bool inside = nx <= R;
+  for (PetscInt a = 1; a < d; ++a) F[a] = r[a] - (inside ? x[a - 1] : (nx > 0 ? R * x[a - 1] / nx : 0.0));
+  if (!A) return;
+  std::fill(A, A + d * d, 0.0);
+  std::fill(M, M + d * d, 0.0);
+  A[0] = 1 - h;
+  M[0] = h * rho;
+  double e[2] = {0, 0};
+  if (!inside && nx > 0)
+    for (PetscInt a = 0; a < d - 1; ++a) e[a] = x[a] / nx;
+  for (PetscInt a = 1; a < d; ++a) {
+    const double dR = inside ? 0.0 : e[a - 1];
+    A[a * d] = -mu * h * dR;
+    M[a * d] = mu * h * rho * dR;
+    for (PetscInt b = 1; b < d; ++b) {
+      const double Dx = inside ? (a == b ? 1.0 : 0.0) : (nx > 0 ? R / nx * ((a == b ? 1.0 : 0.0) - e[a - 1] * e[b - 1]) : 0.0);
+      A[a * d + b] = (a == b ? 1.0 : 0.0) - Dx;
+      M[a * d + b] = rho_t * Dx;
+    }
+  }
+}
+
 struct Newton {
   const AssembledProblem *P = nullptr;
   PetscInt d = 0, nb = 0;
   // W's owned block rows: contact c's blocks [bptr[c], bptr[c+1]), global block column bcol[k],
   // dense d x d values at bval[k d^2]; bdiag[c]: the index of its diagonal block.
   std::vector<PetscInt> bptr, bcol, bdiag;
-  std::vector<double> bval, rho;
+  std::vector<double> bval, rho, rho_t;
+  bool ac = true;  // Alart-Curnier, else the natural map
   Mat J = nullptr;
   KSP ksp = nullptr, ksp_lu = nullptr;  // ksp_lu: after a failure of ksp (lu_on_failure)
   Vec u = nullptr, F = nullptr, dx = nullptr, rt = nullptr, ut = nullptr, Ft = nullptr;
@@ -145,6 +212,9 @@ struct Newton {
       bptr[c + 1] = (PetscInt)bcol.size();
       const double wnn = bval[(size_t)bdiag[c] * d * d];
       rho.push_back(rho_fixed > 0 ? rho_fixed : wnn > 0 ? 1.0 / wnn : 1.0);
+      double wtt = 0;
+      for (PetscInt a = 1; a < d; ++a) wtt += bval[(size_t)bdiag[c] * d * d + a * d + a] / (d - 1);
+      rho_t.push_back(rho_fixed > 0 ? rho_fixed : wtt > 0 ? 1.0 / wtt : rho.back());
     }
     PetscCall(MatCreate(A.comm, &J));
     PetscCall(MatSetSizes(J, nb * d, nb * d, PETSC_DETERMINE, PETSC_DETERMINE));
@@ -169,17 +239,8 @@ struct Newton {
     PetscCall(VecGetArray(Fo, &fa));
     double loc = 0;
     for (PetscInt c = 0; c < nb; ++c) {
-      const double *rc = ra + c * d, *uc = ua + c * d;
-      double z[3], nut = 0;
-      for (PetscInt a = 1; a < d; ++a) nut += uc[a] * uc[a];
-      nut = std::sqrt(nut);
-      z[0] = rc[0] - rho[c] * (uc[0] + ma[c] * nut);
-      for (PetscInt a = 1; a < d; ++a) z[a] = rc[a] - rho[c] * uc[a];
-      project(d, ma[c], z);
-      for (PetscInt a = 0; a < d; ++a) {
-        fa[c * d + a] = rc[a] - z[a];
-        loc += (rc[a] - z[a]) * (rc[a] - z[a]);
-      }
+      contact_residual(d, ac, ma[c], rho[c], rho_t[c], ra + c * d, ua + c * d, fa + c * d, nullptr, nullptr);
+      for (PetscInt a = 0; a < d; ++a) loc += fa[c * d + a] * fa[c * d + a];
     }
     PetscCall(VecRestoreArrayRead(r, &ra));
     PetscCall(VecRestoreArrayRead(uo, &ua));
@@ -202,24 +263,8 @@ struct Newton {
     std::vector<double> vals;
     std::vector<PetscInt> cols;
     for (PetscInt c = 0; c < nb; ++c) {
-      const double *rc = ra + c * d, *uc = ua + c * d, mu = ma[c];
-      double nut = 0;
-      for (PetscInt a = 1; a < d; ++a) nut += uc[a] * uc[a];
-      nut = std::sqrt(nut);
-      double z[3], D[9], B[9] = {0}, M[9];
-      z[0] = rc[0] - rho[c] * (uc[0] + mu * nut);
-      for (PetscInt a = 1; a < d; ++a) z[a] = rc[a] - rho[c] * uc[a];
-      cone_projection_jacobian(d, mu, z, D);
-      for (PetscInt a = 0; a < d; ++a) B[a * d + a] = 1;
-      if (nut > 0)
-        for (PetscInt a = 1; a < d; ++a) B[a] = mu * uc[a] / nut;
-      // M = rho D B
-      for (PetscInt i = 0; i < d; ++i)
-        for (PetscInt j = 0; j < d; ++j) {
-          double s = 0;
-          for (PetscInt k = 0; k < d; ++k) s += D[i * d + k] * B[k * d + j];
-          M[i * d + j] = rho[c] * s;
-        }
+      double Fc[3], A[9], M[9];
+      contact_residual(d, ac, ma[c], rho[c], rho_t[c], ra + c * d, ua + c * d, Fc, A, M);
       const PetscInt nblk = bptr[c + 1] - bptr[c];
       cols.assign(bcol.begin() + bptr[c], bcol.begin() + bptr[c + 1]);
       vals.assign((size_t)nblk * d * d, 0.0);
@@ -231,7 +276,7 @@ struct Newton {
           for (PetscInt j = 0; j < d; ++j) {
             double s = 0;
             for (PetscInt k = 0; k < d; ++k) s += M[i * d + k] * Wb[k * d + j];
-            if (diag) s += (i == j ? 1.0 : 0.0) - D[i * d + j];
+            if (diag) s += A[i * d + j];
             vals[i * ld + b * d + j] = s;
           }
       }
@@ -363,6 +408,7 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
   }
   Newton N;
   PetscCall(N.setup(P, o.newton_rho));
+  N.ac = o.newton_formulation == "ac";
   PetscCall(ksp_create(S, P, &N.ksp));
   // The fallback: the nlgs sweep map and a solver object of type nlgs that drives it for
   // fallback_sweeps sweeps (its automatic relaxation; stops at -cd_tol).
@@ -496,8 +542,8 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
       }
     }
     if (fallback && G) {
-      // Projected Gauss-Seidel sweeps from the best iterate (twice as many after every
-      // consecutive failure), then Newton again.
+      // Projected Gauss-Seidel sweeps (twice as many after every consecutive failure) from the
+      // current iterate, or from the best one after a blow-up; then Newton again.
       ++st.fallbacks;
       const PetscInt sweeps = o.newton_fallback_sweeps << std::min<PetscInt>(consecutive, 6);
       ++consecutive;
@@ -505,9 +551,10 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
       G->opt.max_sweeps = sweeps;
       {
         const PetscScalar *ra;
-        PetscCall(VecGetArrayRead(rbest, &ra));
+        Vec from = e.stop_value() > 10 * best ? rbest : r;
+        PetscCall(VecGetArrayRead(from, &ra));
         std::copy(ra, ra + map->n, xbuf.begin());
-        PetscCall(VecRestoreArrayRead(rbest, &ra));
+        PetscCall(VecRestoreArrayRead(from, &ra));
       }
       PetscCall(map->set(xbuf.data()));
       NcpFixedPointStats fp;
@@ -565,6 +612,12 @@ PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
   PetscCall(NscdOptionsInt("-newton_ls_max", "newton: Armijo halvings of the step before the fallback", "NcpSolverSetFromOptions", o.newton_ls_max, &o.newton_ls_max, &set));
   PetscCall(NscdOptionsInt("-newton_fallback_sweeps", "newton: nlgs sweeps when the line search fails (0: no fallback, the solve ends as diverged_breakdown)", "NcpSolverSetFromOptions", o.newton_fallback_sweeps, &o.newton_fallback_sweeps, &set));
   PetscCall(PetscOptionsBool("-newton_lu_on_failure", "newton: after a failed KSP solve, a direct LU (MUMPS, null-pivot detection; options -cd_newton_lu_) for the rest of the solve", "NcpSolverSetFromOptions", o.newton_lu_on_failure, &o.newton_lu_on_failure, &set));
+  {
+    const char *const forms[] = {"ac", "natural"};
+    PetscInt f = o.newton_formulation == "natural" ? 1 : 0;
+    PetscCall(PetscOptionsEList("-newton_formulation", "newton: F(r) = 0 as Alart-Curnier (ac) or the natural map with the de Saxce term (natural)", "NcpSolverSetFromOptions", forms, 2, forms[f], &f, &set));
+    o.newton_formulation = forms[f];
+  }
   PetscCall(NscdOptionsReal("-newton_rho", "newton: rho of F = r - P_K(r - rho u_hat) (0: 1 / W_nn of each contact)", "NcpSolverSetFromOptions", o.newton_rho, &o.newton_rho, &set));
   PetscCall(NscdOptionsReal("-newton_forcing", "newton: KSP relative tolerance min(forcing, error) (0: -cd_newton_ksp_rtol)", "NcpSolverSetFromOptions", o.newton_forcing, &o.newton_forcing, &set));
   PetscOptionsHeadEnd();
@@ -606,8 +659,8 @@ PetscErrorCode view(NcpSolver S, PetscViewer v)
 {
   const SolverOptions &o = S->opt;
   PetscFunctionBeginUser;
-  PetscCall(PetscViewerASCIIPrintf(v, "  newton: natural map (de Saxce), rho = 1/W_nn; ls_max %" PetscInt_FMT " fallback_sweeps %" PetscInt_FMT " forcing %g lu_on_failure %s (KSP: -%snewton_ksp_view)\n",
-                                   o.newton_ls_max, o.newton_fallback_sweeps, o.newton_forcing, o.newton_lu_on_failure ? "true" : "false", S->prefix.c_str()));
+  PetscCall(PetscViewerASCIIPrintf(v, "  newton: formulation %s, rho %s; ls_max %" PetscInt_FMT " fallback_sweeps %" PetscInt_FMT " forcing %g lu_on_failure %s (KSP: -%snewton_ksp_view)\n",
+                                   o.newton_formulation.c_str(), o.newton_rho > 0 ? "fixed" : "1/W_nn, 1/W_tt", o.newton_ls_max, o.newton_fallback_sweeps, o.newton_forcing, o.newton_lu_on_failure ? "true" : "false", S->prefix.c_str()));
   PetscFunctionReturn(0);
 }
 
