@@ -1,47 +1,50 @@
-// The type newton: a semismooth (generalised-Jacobian) Newton method on the natural map of
-// the de Saxce form of the frictional contact problem (Alart-Curnier 1991 and De Saxce-Feng
-// 1998 in the form of Acary-Bremond-Huber, "On solving contact problems with Coulomb
-// friction", 2018), 2D and 3D, on the assembled realisation; its particle realisation
+// The type newton: a semismooth (generalised-Jacobian) Newton method for the frictional
+// contact problem, 2D and 3D, on the assembled realisation; its particle realisation
 // (particle.cpp) exports the step's problem and solves it here.
 //
-// Formulation. With u = W r + q, u_hat = u + mu ||u_T|| e_N and one rho_c > 0 per contact,
-//   F(r)_c = r_c - P_K(r_c - rho_c u_hat_c) = 0
-// has exactly the solutions of the problem (K_mu is a cone, so any rho_c > 0 gives the same
-// zeros), and for rho = 1 it is the error measure of every type (assembled_error.cpp). The
-// natural map rather than Alart-Curnier's split normal/tangent map or Fischer-Burmeister:
-// one projection (the cone's closed form, the one the error uses, local2d/3d.hpp), so the
-// Newton residual and the stopping value are the same function up to the scaling rho, and
-// its generalised Jacobian needs only the projection's derivative; FB's smoothing of the
-// second-order cone costs a spectral factorisation per contact for no gain at 1e-10.
-// rho_c = 1 / W_nn(c) (Alart-Curnier practice: the step of a Gauss-Seidel update).
+// Formulation (-cd_newton_formulation). u = W r + q; per contact rho_n = 1/W_nn and
+// rho_t = 1/mean(W_tt) (-cd_newton_rho: one fixed value for both), the step of a Gauss-Seidel
+// update, as in Alart-Curnier practice.
+//  * ac (default), Alart-Curnier (1991) with the radius of the friction disk taken from the
+//    projected normal impulse (as Siconos's "Jean-Moreau" variant):
+//      F_N = r_N - max(0, r_N - rho_n u_N),  F_T = r_T - P_B(mu max(0, r_N - rho_n u_N))(r_T - rho_t u_T);
+//  * natural, the natural map of the de Saxce form (the error measure for rho = 1):
+//      F = r - P_K(r - rho u_hat),  u_hat = u + mu ||u_T|| e_N.
+// Both have exactly the solutions of the problem as zeros. Why ac is the default: the de Saxce
+// term mu ||u_T|| has a kink at u_T = 0, where every contact of a packing at rest starts
+// (equal free velocities), so the natural map's Newton direction is often no descent
+// direction there (measured: boxes stack 68 against 17 iterations, 00071 13 against 8);
+// Alart-Curnier has no such term. Fischer-Burmeister was not chosen: its second-order-cone
+// form needs a spectral factorisation per contact and is no better at 1e-10.
 //
 // Generalised Jacobian (one element of Clarke's), block row c, block column c':
-//   J_cc' = delta_cc' (I - D_c) + rho_c D_c B_c W_cc',  D_c = dP_K(z_c), z_c = r_c - rho_c u_hat_c,
-//   B_c = I + mu e_N s^T (s = (0, u_T / ||u_T||), 0 when u_T = 0: the de Saxce term's derivative),
-// with dP_K = I inside the cone, 0 in its polar, and on the rest (tau = ||z_T||, e = z_T / tau,
-// n' = (mu tau + z_N) / (1 + mu^2)):
-//   dn'/dz_N = 1 / (1 + mu^2), dn'/dz_T = mu e^T / (1 + mu^2),
-//   dt'/dz_N = mu e / (1 + mu^2), dt'/dz_T = mu^2 e e^T / (1 + mu^2) + (mu n' / tau)(I - e e^T)
-// (in 2D the last term vanishes). J is a MATAIJ of block size d with W's block pattern (every
-// block dense), assembled each iteration, solved by KSP with the prefix -cd_newton_ (default
-// GMRES(100), block Jacobi / ILU(0) with a nonzero pivot shift on the blocks: it works on any
-// number of ranks; -cd_newton_ksp_type preonly -cd_newton_pc_type lu
-// -cd_newton_pc_factor_mat_solver_type mumps for a direct solve, MUMPS being in Debian's PETSc).
-// Inexact Newton: the KSP's relative tolerance is min(-cd_newton_forcing, stopping value)
-// (0: KSP's own -cd_newton_ksp_rtol).
+//   J_cc' = delta_cc' A_c + M_c W_cc'  (contact_residual gives A_c, M_c: the derivatives of
+//   F_c with respect to r_c and u_c, from the closed-form derivatives of the projections on
+//   the half-line, the segment/disk (ac) and the cone (natural): cone_projection_jacobian).
+// J is a MATAIJ of block size d with W's block pattern (every block dense), assembled each
+// iteration, solved by KSP with the prefix -cd_newton_ (default GMRES(100), block Jacobi /
+// ILU(0) with a nonzero pivot shift on the blocks: it works on any number of ranks). After
+// the first failed KSP solve a direct LU takes over for the rest of the solve
+// (-cd_newton_lu_on_failure; KSP prefix -cd_newton_lu_; MUMPS with null-pivot detection,
+// ICNTL(24) = 1, since hyperstatic problems have singular W and so singular J; Debian's PETSc
+// has MUMPS, SuperLU_dist and hypre). Inexact Newton: the KSP's relative tolerance is
+// min(-cd_newton_forcing, stopping value) (0: KSP's own -cd_newton_ksp_rtol).
 //
 // Globalisation. Armijo backtracking on the merit theta = 0.5 ||F||^2:
 //   ||F(r + t dr)|| <= (1 - 1e-4 t (1 - eta)) ||F(r)||, t = 1, 1/2, ... (-cd_newton_ls_max halvings).
-// When no step is accepted (or KSP fails with a non-finite direction), -cd_newton_fallback_sweeps
-// projected Gauss-Seidel sweeps (the nlgs type's assembled sweep map, its automatic relaxation,
-// stopping at -cd_tol) are run from the current iterate, then Newton goes on (the hybrid of
-// Siconos's NSN/NSGS); -cd_newton_fallback_sweeps 0: a failed line search ends the solve
-// with diverged_breakdown.
+// The hybrid (as Siconos's NSN with its NSGS fallback): when no step is accepted, or an
+// accepted step leaves the stopping value above 10 x its best (the merit is rho-weighted,
+// the stopping value is not), or 10 accepted steps do not halve it, -cd_newton_fallback_sweeps
+// projected Gauss-Seidel sweeps (the nlgs type's assembled sweep map and driver, its automatic
+// relaxation, stopping at -cd_tol; twice as many after every consecutive failure, at most 64x)
+// are run from the current iterate (from the best one after a blow-up), then Newton goes on.
+// -cd_newton_fallback_sweeps 0: a failed line search ends the solve as diverged_breakdown.
 //
-// Stopping: the package's NcpConvergenceTest on the rho = 1 natural map ||F||/||q|| and the
-// Signorini residual (AssembledError: the numbers of nlgs), after every Newton step or fallback;
-// -cd_max_sweeps caps these outer iterations. The report: newton_its, ksp_its, ls_backtracks,
-// fallbacks, fallback_sweeps, ksp_failures.
+// Stopping: the package's NcpConvergenceTest on the natural-map ||F||/||q|| and the Signorini
+// residual (AssembledError: the numbers of nlgs), after every Newton step or fallback;
+// -cd_max_sweeps caps these outer iterations. The best iterate (by the stopping value) is
+// returned. The report: newton_its, ksp_its, ls_backtracks, fallbacks, fallback_sweeps,
+// ksp_failures, lu.
 #include <petscksp.h>
 
 #include <string>
