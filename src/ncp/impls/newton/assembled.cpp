@@ -35,8 +35,8 @@
 // The hybrid (as Siconos's NSN with its NSGS fallback): when no step is accepted, or an
 // accepted step leaves the stopping value above 10 x its best (the merit is rho-weighted,
 // the stopping value is not), or 10 accepted steps do not halve it, -cd_newton_fallback_sweeps
-// projected Gauss-Seidel sweeps (the nlgs type's assembled sweep map and driver, its automatic
-// relaxation, stopping at -cd_tol; twice as many after every consecutive failure, at most 64x)
+// projected Gauss-Seidel sweeps (the nlgs type's assembled sweep map, its relaxation -cd_omega
+// and -cd_boundary_omega; twice as many after every consecutive failure, at most 64x)
 // are run from the current iterate (from the best one after a blow-up), then Newton goes on.
 // -cd_newton_fallback_sweeps 0: a failed line search ends the solve as diverged_breakdown.
 //
@@ -560,8 +560,13 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
         PetscCall(VecRestoreArrayRead(from, &ra));
       }
       PetscCall(map->set(xbuf.data()));
-      NcpFixedPointStats fp;
-      PetscCall(NcpFixedPointSolve(G, *map, 0, &fp));
+      // The last sweep's iterate, not the best one seen (NcpFixedPointSolve's): projected
+      // sweeps often raise the error before they lower it, and the start would come back.
+      struct {
+        PetscInt sweeps = 0;
+      } fp;
+      for (PetscInt k = 0; k < sweeps; ++k) PetscCall(map->sweep(true));
+      fp.sweeps = sweeps;
       st.fallback_sweeps += fp.sweeps;
       map->get(xbuf.data());
       {
