@@ -13,7 +13,7 @@ out = ["# Options", "",
        "`-help`, `-options_left`, ...) work as usual.", ""]
 # A solver type's own options appear in -help only when it is the chosen type (as in
 # PETSc): each app's -help is read once with its defaults and once per solver type.
-TYPES = ["nlgs", "jacobi", "mixed", "colored", "apgd", "vi", "anderson"]
+TYPES = ["nlgs", "jacobi", "mixed", "colored", "apgd", "vi", "anderson", "newton"]
 for app in ("nscd-sim", "nscd-solve", "nscd-bench"):
     exe = os.path.join(build, app)
     if not os.path.exists(exe):

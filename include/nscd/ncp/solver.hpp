@@ -20,7 +20,7 @@
 //   vi        PETSc SNESVI on the frictionless LCP (a reference).
 //   anderson  Anderson mixing wrapped around a sweep type (-cd_npc_solver_type nlgs or
 //             jacobi) on both realisations, with the race that protects the plain sweeps.
-//   newton    semismooth Newton on the natural map (generalised Jacobian through KSP,
+//   newton    semismooth Newton (Alart-Curnier or natural map; generalised Jacobian, KSP
 //             options -cd_newton_), Armijo line search, nlgs sweeps as its fallback;
 //             2D and 3D assembled, 2D particle path (exported, as vi).
 // Each type fills an ops table (src/ncp/solver_impl.hpp) and keeps its private data.

@@ -565,6 +565,10 @@ PetscErrorCode solve_assembled(NcpSolver S, const AssembledProblem &P, Vec r, Ve
       struct {
         PetscInt sweeps = 0;
       } fp;
+      // Cross-rank rows: -cd_boundary_omega, or 0.5 when it is automatic (0; the automatic
+      // halving is NcpFixedPointSolve's): undamped block Jacobi across ranks diverged on the
+      // periobox on 3 ranks.
+      if (map->adapt == 1) map->omega_b = 0.5 * map->omega;
       for (PetscInt k = 0; k < sweeps; ++k) PetscCall(map->sweep(true));
       fp.sweeps = sweeps;
       st.fallback_sweeps += fp.sweeps;
@@ -626,7 +630,7 @@ PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
     PetscCall(PetscOptionsEList("-newton_formulation", "newton: F(r) = 0 as Alart-Curnier (ac) or the natural map with the de Saxce term (natural)", "NcpSolverSetFromOptions", forms, 2, forms[f], &f, &set));
     o.newton_formulation = forms[f];
   }
-  PetscCall(NscdOptionsReal("-newton_rho", "newton: rho of F = r - P_K(r - rho u_hat) (0: 1 / W_nn of each contact)", "NcpSolverSetFromOptions", o.newton_rho, &o.newton_rho, &set));
+  PetscCall(NscdOptionsReal("-newton_rho", "newton: rho_n = rho_t of the formulation (0: 1/W_nn and 1/W_tt of each contact)", "NcpSolverSetFromOptions", o.newton_rho, &o.newton_rho, &set));
   PetscCall(NscdOptionsReal("-newton_forcing", "newton: KSP relative tolerance min(forcing, error) (0: -cd_newton_ksp_rtol)", "NcpSolverSetFromOptions", o.newton_forcing, &o.newton_forcing, &set));
   PetscOptionsHeadEnd();
   PetscCheck(o.newton_ls_max >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%snewton_ls_max must be >= 0", S->prefix.c_str());
@@ -646,6 +650,12 @@ PetscErrorCode setfromoptions_after(NcpSolver S)
   KSP ksp;
   PetscCall(KSPCreate(S->comm, &ksp));
   PetscCall(KSPSetOptionsPrefix(ksp, (S->prefix + "newton_").c_str()));
+  PetscCall(KSPSetType(ksp, KSPGMRES));  // the defaults of ksp_create, so -help shows them
+  {
+    PC pc;
+    PetscCall(KSPGetPC(ksp, &pc));
+    PetscCall(PCSetType(pc, PCBJACOBI));
+  }
   PetscCall(KSPSetFromOptions(ksp));
   PetscCall(KSPDestroy(&ksp));
   PetscInt n = 0;
