@@ -128,6 +128,11 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m, Ncp
 // Shared helpers of the particle types (src/ncp/impls/nlgs/particle.cpp).
 // Sets st->error, st->error_siconos and st->error_signorini from the residual (collective).
 PetscErrorCode NcpFinalError(NcpProblem &prob, SolveStats *st);
+// Writes the impulses r (2 per owned row: pp rows, then pw rows) of an exported step's
+// solve back to the particle problem: owned rows, bodies and walls get the changes, the
+// ghosts their owners' values. R_t is taken from r where *_tangential, else set to 0
+// (vi: frictionless). Collective.
+PetscErrorCode NcpWriteBackExported(NcpProblem &prob, Vec r, bool pp_tangential, bool pw_tangential);
 // *n_glob = contacts owned over all ranks; when 0, st->status is set to Converged (nothing
 // to solve). Collective.
 PetscErrorCode NcpCountRows(NcpProblem &prob, SolveStats *st, double *n_glob);

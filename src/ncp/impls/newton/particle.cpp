@@ -35,11 +35,8 @@ PetscErrorCode NcpNewtonSolveParticle(NcpSolver S, NcpProblem &P, SolveStats *st
 {
   const SolverOptions &o = S->opt;
   PetscFunctionBeginUser;
-  PetscMPIInt size;
-  PetscCallMPI(MPI_Comm_size(P.comm, &size));
   *st = SolveStats();
   PetscCheck(!P.rolling, P.comm, PETSC_ERR_SUP, "-cd_solver_type newton has no rolling friction: set -cd_mu_roll 0 (mu_r = %g)", P.mu_r);
-  const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned;
   double n_glob = 0;
   PetscCall(NcpCountRows(P, st, &n_glob));
   if (n_glob == 0) PetscFunctionReturn(0);
@@ -77,32 +74,7 @@ PetscErrorCode NcpNewtonSolveParticle(NcpSolver S, NcpProblem &P, SolveStats *st
 
   // Write back: owned rows get R, bodies and walls the velocity changes.
   const double t_back = MPI_Wtime();
-  {
-    const PetscScalar *ra;
-    PetscCall(VecGetArrayRead(r, &ra));
-    PetscInt m = 0;
-    for (PetscInt k = 0; k < npp; ++k, ++m) {
-      ContactRow &row = P.c->pp.row[k];
-      const double rn = PetscRealPart(ra[2 * m]), rt = P.friction ? PetscRealPart(ra[2 * m + 1]) : 0.0;
-      const double dn = rn - row.rn, dt = rt - row.rt;
-      if (dn != 0 || dt != 0) pp_apply(row, P.body[row.i], P.body[row.j], dn, dt);
-      row.rn = rn;
-      row.rt = rt;
-    }
-    for (PetscInt k = 0; k < npw; ++k, ++m) {
-      ContactRow &row = P.c->pw.row[k];
-      const double rn = PetscRealPart(ra[2 * m]), rt = PetscRealPart(ra[2 * m + 1]);
-      const double dn = rn - row.rn, dt = rt - row.rt;
-      if (dn != 0 || dt != 0) pw_apply_acc(P, row, P.body[row.i], dn, dt);
-      row.rn = rn;
-      row.rt = rt;
-    }
-    PetscCall(VecRestoreArrayRead(r, &ra));
-  }
-  if (size > 1) {
-    PetscCall(NcpSyncWalls(P));
-    if (P.exchanger) PetscCall(P.exchanger->exchange(P));
-  } else std::fill(P.wall_dv.begin(), P.wall_dv.end(), 0.0);
+  PetscCall(NcpWriteBackExported(P, r, P.friction, true));
   PetscCall(VecDestroy(&r));
   PetscCall(VecDestroy(&u));
   PetscCall(AssembledDestroy(&A));

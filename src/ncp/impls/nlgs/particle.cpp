@@ -1377,6 +1377,41 @@ PetscErrorCode create(NcpSolver Sv, Variant var)
 
 PetscErrorCode NcpFinalError(NcpProblem &P, SolveStats *st) { return final_error(P, st); }
 
+PetscErrorCode NcpWriteBackExported(NcpProblem &P, Vec r, bool pp_tangential, bool pw_tangential)
+{
+  PetscMPIInt size;
+  const PetscScalar *ra;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(P.comm, &size));
+  PetscCall(VecGetArrayRead(r, &ra));
+  const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned;
+  PetscInt m = 0;
+  for (PetscInt k = 0; k < npp; ++k, ++m) {
+    ContactRow &row = P.c->pp.row[k];
+    const double rn = PetscRealPart(ra[2 * m]), rt = pp_tangential ? PetscRealPart(ra[2 * m + 1]) : 0.0;
+    const double dn = rn - row.rn, dt = rt - row.rt;
+    if (dn != 0 || dt != 0) pp_apply(row, P.body[row.i], P.body[row.j], dn, dt);
+    row.rn = rn;
+    row.rt = rt;
+  }
+  for (PetscInt k = 0; k < npw; ++k, ++m) {
+    ContactRow &row = P.c->pw.row[k];
+    const double rn = PetscRealPart(ra[2 * m]), rt = pw_tangential ? PetscRealPart(ra[2 * m + 1]) : 0.0;
+    const double dn = rn - row.rn, dt = rt - row.rt;
+    if (dn != 0 || dt != 0) pw_apply_acc(P, row, P.body[row.i], dn, dt);
+    row.rn = rn;
+    row.rt = rt;
+  }
+  PetscCall(VecRestoreArrayRead(r, &ra));
+  if (size > 1) {
+    // Walls summed over ranks; foreign rows take their owners' R (their velocity changes
+    // applied here) and ghost bodies their owners' velocities.
+    PetscCall(NcpSyncWalls(P));
+    if (P.exchanger) PetscCall(P.exchanger->exchange(P));
+  } else std::fill(P.wall_dv.begin(), P.wall_dv.end(), 0.0);
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode NcpCountRows(NcpProblem &P, SolveStats *st, double *n_glob)
 {
   PetscFunctionBeginUser;

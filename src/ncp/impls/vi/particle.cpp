@@ -50,8 +50,6 @@ PetscErrorCode NcpViSolveParticle(NcpSolver S, NcpProblem &P, SolveStats *st)
 {
   const SolverOptions &o = S->opt;
   PetscFunctionBeginUser;
-  PetscMPIInt size;
-  PetscCallMPI(MPI_Comm_size(P.comm, &size));
   *st = SolveStats();
   if (P.friction || P.rolling) {
     double mw = 0;
@@ -62,7 +60,6 @@ PetscErrorCode NcpViSolveParticle(NcpSolver S, NcpProblem &P, SolveStats *st)
             "(this problem has mu_P = %g, largest wall mu in contact %g, mu_r = %g)",
             P.mu_p, mw, P.mu_r);
   }
-  const PetscInt npp = P.c->pp.n_owned, npw = P.c->pw.n_owned;
   double n_glob = 0;
   PetscCall(NcpCountRows(P, st, &n_glob));
   if (n_glob == 0) PetscFunctionReturn(0);
@@ -97,32 +94,7 @@ PetscErrorCode NcpViSolveParticle(NcpSolver S, NcpProblem &P, SolveStats *st)
 
   // Write back: owned rows get R_n (R_t = 0), bodies and walls the velocity changes.
   const double t_back = MPI_Wtime();
-  {
-    const PetscScalar *ra;
-    PetscCall(VecGetArrayRead(r, &ra));
-    PetscInt m = 0;
-    for (PetscInt k = 0; k < npp; ++k, ++m) {
-      ContactRow &row = P.c->pp.row[k];
-      const double rn = PetscRealPart(ra[2 * m]), dn = rn - row.rn, dt = -row.rt;
-      if (dn != 0 || dt != 0) pp_apply(row, P.body[row.i], P.body[row.j], dn, dt);
-      row.rn = rn;
-      row.rt = 0;
-    }
-    for (PetscInt k = 0; k < npw; ++k, ++m) {
-      ContactRow &row = P.c->pw.row[k];
-      const double rn = PetscRealPart(ra[2 * m]), dn = rn - row.rn, dt = -row.rt;
-      if (dn != 0 || dt != 0) pw_apply_acc(P, row, P.body[row.i], dn, dt);
-      row.rn = rn;
-      row.rt = 0;
-    }
-    PetscCall(VecRestoreArrayRead(r, &ra));
-  }
-  if (size > 1) {
-    // Walls summed over ranks; foreign rows take their owners' R (their velocity changes
-    // applied here) and ghost bodies their owners' velocities.
-    PetscCall(NcpSyncWalls(P));
-    if (P.exchanger) PetscCall(P.exchanger->exchange(P));
-  } else std::fill(P.wall_dv.begin(), P.wall_dv.end(), 0.0);
+  PetscCall(NcpWriteBackExported(P, r, false, false));
   PetscCall(VecDestroy(&r));
   PetscCall(VecDestroy(&u));
   PetscCall(AssembledDestroy(&A));
