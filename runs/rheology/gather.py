@@ -76,6 +76,20 @@ def build_data(s, vdir):
         box = g.attrs["box"]
     area, lx = float(np.pi * np.sum(r * r)), float(box[1] - box[0])
     rows, chunks = [], []
+    first = int(os.path.basename(cs[0])[1:4])
+    if first > 0:
+        # a point restored from restart/: chunks 0 .. first-1 are not in work/, their rows and
+        # averages are in data/ (the committed series, of this same trajectory)
+        base = os.path.join(DATA, "set%d_%s" % (s, name))
+        t0 = json.load(open(cs[0])).get("t_begin")
+        ch = json.load(open(base + "_chunks.json"))["chunks"] if os.path.exists(base + "_chunks.json") else []
+        prev = [c for c in ch if int(c["file"][1:4]) < first]
+        if len(prev) != first or t0 is None or abs(prev[-1]["t_end"] - t0) > 1e-6:
+            raise SystemExit("set %d %s: work/ starts at chunk %d (t = %s) but data/ does not hold chunks 0-%d "
+                             "ending there: cannot continue the series" % (s, name, first, t0, first - 1))
+        old = np.atleast_2d(np.genfromtxt(base + ".csv", delimiter=",", skip_header=1))
+        rows.append(old[old[:, 0] <= t0 + 1e-6])
+        chunks += prev
     for c in cs:
         js = json.load(open(c))
         a = np.genfromtxt(c.replace(".json", "_samples.csv.gz"), delimiter=",", names=True)

@@ -25,7 +25,12 @@ Layout: work/setS/prep.h5 (the prepared packing), work/setS/V<V>/cNNN.{h5,json,l
 (one chunk each: the HDF5 holds the first and last snapshot, the last is the next chunk's
 start, continued bit for bit), data/setS_V<V>.csv (the measured series as 1-time-unit
 means, committed), data/setS_V<V>_chunks.json (per-chunk averages: Z, profiles, cost).
-work/ is not committed (restart files); data/, points.csv and the plots are.
+work/ is not committed; restart/ is (`rheo.py save`, run by run.sh at its end): per point
+the last chunk (json, samples, HDF5 as .h5.xz), per set the preparation, so that a fresh
+checkout continues every point where the last session left it (`rheo.py restore`, run by
+`run`, `status`, `gather` and `prep` first: it copies a point's last chunk into work/ when
+restart/ is ahead of work/). The chunks before it are in data/ (gather.py merges them). data/, points.csv and the plots are
+committed too.
 Every simulation runs with nice -n 19 on one rank.
 """
 import argparse
@@ -45,8 +50,11 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
-SIM = os.path.join(ROOT, "build", "nscd-sim")
+# NSCD_SIM: another binary (a copy of build/nscd-sim, so that the tree can be rebuilt while
+# the study runs; the git revision is then that of the copy's build)
+SIM = os.environ.get("NSCD_SIM") or os.path.join(ROOT, "build", "nscd-sim")
 WORK = os.path.join(HERE, "work")
+RESTART = os.path.join(HERE, "restart")
 DATA = os.path.join(HERE, "data")
 
 # Table 5.1. h: the bulk margin (thesis h = 10; set 1 has Ly = 20, so h = 6.5 < Ly / 3
@@ -208,6 +216,13 @@ def chunks_done(s, v, tag=""):
     return out
 
 
+def next_chunk(s, v, tag=""):
+    """The next chunk's index: 1 + the last complete chunk's (a point restored from restart/
+    holds only its last chunk; the earlier ones are in data/)."""
+    done = chunks_done(s, v, tag)
+    return int(os.path.basename(done[-1])[1:4]) + 1 if done else 0
+
+
 def time_done(s, v, tag=""):
     done = chunks_done(s, v, tag)
     if not done:
@@ -249,7 +264,7 @@ def chunk_args(s, v, k, tag=""):
 
 def clean_incomplete(s, v, tag=""):
     d = point_dir(s, v, tag)
-    k = len(chunks_done(s, v, tag))
+    k = next_chunk(s, v, tag)
     for f in glob.glob(os.path.join(d, "c%03d.*" % k)):
         os.remove(f)
 
@@ -442,7 +457,7 @@ def run_(args):
                 continue
             os.makedirs(point_dir(s, v, g), exist_ok=True)
             clean_incomplete(s, v, g)
-            k = len(chunks_done(s, v, g))
+            k = next_chunk(s, v, g)
             j = Job(s, v, k, g)
             j.cpu = 0.0
             jobs.append(j)
@@ -462,6 +477,91 @@ def proc_cpu(pid, last):
         return (int(x[11]) + int(x[12])) / os.sysconf("SC_CLK_TCK")
     except Exception:
         return last
+
+
+
+# ---------------------------------------------------------------- restart/ (committed)
+def _last_chunk(d):
+    """(json, samples, HDF5) of a point directory's last complete chunk, or None."""
+    js = sorted(glob.glob(os.path.join(d, "c[0-9][0-9][0-9].json")))
+    if not js:
+        return None
+    return js[-1], js[-1].replace(".json", "_samples.csv.gz"), js[-1].replace(".json", ".h5")
+
+
+def _pack(src, dst):
+    """src -> dst.xz (xz of the whole file: 3x smaller than h5repack's gzip)."""
+    import lzma
+    tmp = dst + ".xz.tmp"
+    with open(src, "rb") as fi, lzma.open(tmp, "wb", preset=9) as fo:
+        shutil.copyfileobj(fi, fo)
+    os.rename(tmp, dst + ".xz")
+
+
+def _unpack(src_xz, dst):
+    import lzma
+    tmp = dst + ".tmp"
+    with lzma.open(src_xz, "rb") as fi, open(tmp, "wb") as fo:
+        shutil.copyfileobj(fi, fo)
+    os.rename(tmp, dst)
+
+
+def save(args=None):
+    """work/ -> restart/: what a fresh checkout needs to continue every point exactly."""
+    n = 0
+    for setdir in sorted(glob.glob(os.path.join(WORK, "set*"))):
+        for prepdir in [setdir] + sorted(glob.glob(os.path.join(setdir, "seed*"))):
+            if os.path.exists(os.path.join(prepdir, "prep.json")):
+                out = os.path.join(RESTART, os.path.relpath(prepdir, WORK))
+                os.makedirs(out, exist_ok=True)
+                shutil.copyfile(os.path.join(prepdir, "prep.json"), os.path.join(out, "prep.json"))
+                if not os.path.exists(os.path.join(out, "prep.h5.xz")):
+                    _pack(os.path.join(prepdir, "prep.h5"), os.path.join(out, "prep.h5"))
+        for d in sorted(glob.glob(os.path.join(setdir, "V*"))):
+            last = _last_chunk(d)
+            if not last:
+                continue
+            out = os.path.join(RESTART, os.path.relpath(d, WORK))
+            have = _last_chunk(out)
+            if have and os.path.basename(have[0]) >= os.path.basename(last[0]):
+                continue        # restart/ is as far as work/ (never go back)
+            os.makedirs(out, exist_ok=True)
+            for f in glob.glob(os.path.join(out, "c[0-9][0-9][0-9]*")):
+                os.remove(f)
+            shutil.copyfile(last[0], os.path.join(out, os.path.basename(last[0])))
+            shutil.copyfile(last[1], os.path.join(out, os.path.basename(last[1])))
+            _pack(last[2], os.path.join(out, os.path.basename(last[2])))
+            n += 1
+    print("restart/: %d points saved" % n)
+
+
+def restore(args=None):
+    """restart/ -> work/ for every point (and preparation) where restart/ is ahead."""
+    if not os.path.isdir(RESTART):
+        return
+    for prep in glob.glob(os.path.join(RESTART, "set*", "prep.json")) + glob.glob(os.path.join(RESTART, "set*", "seed*", "prep.json")):
+        src = os.path.dirname(prep)
+        dst = os.path.join(WORK, os.path.relpath(src, RESTART))
+        if not os.path.exists(os.path.join(dst, "prep.json")):
+            os.makedirs(dst, exist_ok=True)
+            _unpack(os.path.join(src, "prep.h5.xz"), os.path.join(dst, "prep.h5"))
+            shutil.copyfile(prep, os.path.join(dst, "prep.json"))
+            print("restored %s" % os.path.relpath(dst, HERE))
+    for src in sorted(glob.glob(os.path.join(RESTART, "set*", "V*"))):
+        dst = os.path.join(WORK, os.path.relpath(src, RESTART))
+        ls, ld = _last_chunk(src), _last_chunk(dst)
+        if not ls or (ld and os.path.basename(ld[0]) >= os.path.basename(ls[0])):
+            continue
+        os.makedirs(dst, exist_ok=True)
+        for f in glob.glob(os.path.join(dst, "c[0-9][0-9][0-9]*")):
+            os.remove(f)
+        for f in glob.glob(os.path.join(src, "c[0-9][0-9][0-9]*")):
+            if f.endswith(".h5.xz"):
+                _unpack(f, os.path.join(dst, os.path.basename(f)[:-3]))
+            else:
+                shutil.copyfile(f, os.path.join(dst, os.path.basename(f)))
+        print("restored %s: its last chunk %s (the earlier ones are in data/)" %
+              (os.path.relpath(dst, HERE), os.path.basename(ls[0])[:4]))
 
 
 def split_name(name):
@@ -495,9 +595,17 @@ def main():
     p.add_argument("--stop", default=None)
     sub.add_parser("gather")
     sub.add_parser("status")
+    sub.add_parser("save", help="work/ -> restart/ (committed: the last snapshot of every point)")
+    sub.add_parser("restore", help="restart/ -> work/ where restart/ is ahead")
     a = ap.parse_args()
+    if a.cmd in ("run", "gather", "status", "prep"):
+        restore()
     if a.cmd == "prep":
         prep(a.set, parse_variant(a.settings))
+    elif a.cmd == "save":
+        save(a)
+    elif a.cmd == "restore":
+        pass
     elif a.cmd == "run":
         run(a)
     elif a.cmd == "status":
