@@ -11,8 +11,10 @@
 //      u_T = -lambda (cos phi, sin phi), lambda >= 0. Eliminating rho (u_n = 0) leaves
 //      one equation in the angle phi, G(phi) = e(phi) x D(phi) u_T(phi) = 0, a
 //      trigonometric polynomial of degree 2 without poles (D is the denominator of rho):
-//      its roots are bracketed on a grid of 96 angles and refined by bisection to
-//      round-off;
+//      its roots are bracketed on a grid of 96 angles (G from its 5 Fourier
+//      coefficients, themselves from 8 samples, and tabulated cosines) and refined to
+//      round-off by Newton's method kept inside the bracket (the cosines inside a cell
+//      by the angle sum from the table: no transcendentals in the search);
 //   3b. when no candidate so far solves the problem to round-off: the grid misses two
 //      roots inside one cell (strongly coupled, non-isotropic blocks with mu > 1: about 2
 //      in 10^5 random SPD blocks) and tangencies (double roots). Then all roots of G are
@@ -91,9 +93,8 @@ inline double residual2(const double W[9], const double q[3], double mu, const d
 struct SlideEval {
   double D, G, H;  // denominator of rho, e x (D u_T), e . (D u_T)
 };
-inline SlideEval slide_eval(const double W[9], const double q[3], double mu, double phi)
+inline SlideEval slide_eval_cs(const double W[9], const double q[3], double mu, double c, double s)
 {
-  const double c = std::cos(phi), s = std::sin(phi);
   SlideEval e;
   e.D = W[0] + mu * (W[1] * c + W[2] * s);
   // D u_T = -q_n (W_Tn + mu W_TT e) + D q_T
@@ -103,12 +104,100 @@ inline SlideEval slide_eval(const double W[9], const double q[3], double mu, dou
   e.H = c * v1 + s * v2;
   return e;
 }
+inline SlideEval slide_eval(const double W[9], const double q[3], double mu, double phi)
+{
+  return slide_eval_cs(W, q, mu, std::cos(phi), std::sin(phi));
+}
 inline void slide_r(const double W[9], const double q[3], double mu, double phi, double r[3])
 {
   const double c = std::cos(phi), s = std::sin(phi);
   const double D = W[0] + mu * (W[1] * c + W[2] * s);
   const double rho = -q[0] / D;
   r[0] = rho; r[1] = rho * mu * c; r[2] = rho * mu * s;
+}
+
+// The 5 Fourier coefficients of G (a0, a1, b1, a2, b2: G = a0 + a1 cos + b1 sin + a2 cos 2
+// + b2 sin 2) from its 8 samples at the angles 2 pi j / 8 (exact for a trigonometric
+// polynomial of degree 2; the samples' cosines and sines are tabulated, no transcendentals).
+inline void slide_coeffs(const double W[9], const double q[3], double mu, double f[5])
+{
+  constexpr double h = 0.70710678118654752440;
+  static const double C[8] = {1, h, 0, -h, -1, -h, 0, h}, S[8] = {0, h, 1, h, 0, -h, -1, -h};
+  static const double C2[8] = {1, 0, -1, 0, 1, 0, -1, 0}, S2[8] = {0, 1, 0, -1, 0, 1, 0, -1};
+  f[0] = f[1] = f[2] = f[3] = f[4] = 0;
+  for (int j = 0; j < 8; ++j) {
+    const double g = slide_eval_cs(W, q, mu, C[j], S[j]).G;
+    f[0] += g; f[1] += g * C[j]; f[2] += g * S[j]; f[3] += g * C2[j]; f[4] += g * S2[j];
+  }
+  f[0] *= 0.125;
+  for (int k = 1; k < 5; ++k) f[k] *= 0.25;
+}
+// The bracketing grid of the slide search: cos and sin of k h and 2 k h, h = 2 pi / 96,
+// k = 0 .. 96 (computed once).
+constexpr int kSlideGrid = 96;
+struct SlideGrid {
+  double c[kSlideGrid + 1], s[kSlideGrid + 1], c2[kSlideGrid + 1], s2[kSlideGrid + 1];
+  SlideGrid()
+  {
+    const double h = 6.283185307179586 / kSlideGrid;
+    for (int k = 0; k <= kSlideGrid; ++k) {
+      c[k] = std::cos(k * h); s[k] = std::sin(k * h);
+      c2[k] = std::cos(2 * k * h); s2[k] = std::sin(2 * k * h);
+    }
+  }
+};
+inline const SlideGrid &slide_grid()
+{
+  static const SlideGrid g;
+  return g;
+}
+// cos and sin of a0 + d for 0 <= d <= 2 pi / 96 from those of a0 (c0, s0): the angle sum
+// with Taylor polynomials of cos d and sin d (terms to d^10 and d^11: below 1e-18 there).
+inline void rotate_small(double c0, double s0, double d, double &c, double &s)
+{
+  const double d2 = d * d;
+  const double cd = 1 + d2 * (-1.0 / 2 + d2 * (1.0 / 24 + d2 * (-1.0 / 720 + d2 * (1.0 / 40320 + d2 * (-1.0 / 3628800)))));
+  const double sd = d * (1 + d2 * (-1.0 / 6 + d2 * (1.0 / 120 + d2 * (-1.0 / 5040 + d2 * (1.0 / 362880 + d2 * (-1.0 / 39916800))))));
+  c = c0 * cd - s0 * sd;
+  s = s0 * cd + c0 * sd;
+}
+// The root of G in grid cell k - 1 .. k (G there of opposite signs or zero; g0 at its
+// start) to round-off: Newton's method on the Fourier form in the offset d from the
+// cell's start, kept inside the bracket (a bisection step whenever Newton would leave it
+// or does not halve the step), the bracket shrunk by the sign of G. Returns the angle,
+// its cosine and sine in c, s (no transcendentals: rotate_small from the grid's table).
+inline double slide_root_in(const double f[5], const SlideGrid &grid, int k, double g0, double &c, double &s)
+{
+  const double h = 6.283185307179586 / kSlideGrid;
+  const double c0 = grid.c[k - 1], s0 = grid.s[k - 1];
+  auto G = [&](double d, double &dg) {
+    rotate_small(c0, s0, d, c, s);
+    const double c2 = c * c - s * s, s2 = 2 * s * c;
+    dg = -f[1] * s + f[2] * c - 2 * f[3] * s2 + 2 * f[4] * c2;
+    return f[0] + f[1] * c + f[2] * s + f[3] * c2 + f[4] * s2;
+  };
+  double a = 0, b = h, ga = g0;
+  double t = 0.5 * h, dx_old = h, dx = h;
+  for (int it = 0; it < 100; ++it) {
+    double dg;
+    const double g = G(t, dg);
+    if (g == 0) break;
+    if ((g < 0) == (ga < 0)) { a = t; ga = g; } else b = t;
+    double tn = t - (dg != 0 ? g / dg : 0.5 * (b - a));
+    if (!(tn > a && tn < b) || std::abs(2 * (tn - t)) > std::abs(dx_old)) {
+      dx_old = dx;
+      dx = 0.5 * (b - a);
+      tn = a + dx;
+    } else {
+      dx_old = dx;
+      dx = tn - t;
+    }
+    const bool done = std::abs(tn - t) <= 1e-17 || b - a <= 1e-16;
+    t = tn;
+    if (done) break;
+  }
+  rotate_small(c0, s0, t, c, s);
+  return (k - 1) * h + t;
 }
 
 // The slide equation G(phi) = a0 + a1 cos(phi) + b1 sin(phi) + a2 cos(2 phi) + b2 sin(2 phi)
@@ -221,32 +310,27 @@ inline ContactState3D solve_local_3d(const double W[9], const double q[3], doubl
       consider(s, ContactState3D::Stick);
     }
   }
-  // 3. Slide: bracket the roots of G(phi) on a grid, bisect, keep admissible ones.
+  // 3. Slide: bracket the roots of G(phi) on a grid (G from its Fourier coefficients and
+  // tabulated cosines), refine each by a bracketed Newton iteration, keep admissible ones.
   {
-    constexpr int ngrid = 96;
-    const double two_pi = 6.283185307179586;
-    const double h = two_pi / ngrid;
-    SlideEval e0 = slide_eval(W, q, mu, 0.0);
-    double phi0 = 0.0;
-    for (int k = 1; k <= ngrid; ++k) {
-      const double phi1 = k * h;
-      const SlideEval e1 = slide_eval(W, q, mu, phi1);
-      if ((e0.G <= 0 && e1.G >= 0) || (e0.G >= 0 && e1.G <= 0)) {
-        double a = phi0, b = phi1, ga = e0.G;
-        for (int it = 0; it < 100 && b - a > 1e-15; ++it) {
-          const double m = 0.5 * (a + b);
-          const double gm = slide_eval(W, q, mu, m).G;
-          if ((gm <= 0) == (ga <= 0)) { a = m; ga = gm; } else b = m;
-        }
-        const double phi = 0.5 * (a + b);
-        const SlideEval em = slide_eval(W, q, mu, phi);
+    const SlideGrid &grid = slide_grid();
+    double f[5];
+    slide_coeffs(W, q, mu, f);
+    auto Gk = [&](int k) { return f[0] + f[1] * grid.c[k] + f[2] * grid.s[k] + f[3] * grid.c2[k] + f[4] * grid.s2[k]; };
+    double g0 = Gk(0);
+    for (int k = 1; k <= kSlideGrid; ++k) {
+      const double g1 = Gk(k);
+      if ((g0 <= 0 && g1 >= 0) || (g0 >= 0 && g1 <= 0)) {
+        double cs, sn;
+        slide_root_in(f, grid, k, g0, cs, sn);
+        const SlideEval em = slide_eval_cs(W, q, mu, cs, sn);
         if (em.D > 0 && em.H <= 1e-12 * (std::abs(em.D) * std::sqrt(qq) + 1e-300)) {
-          double c[3];
-          slide_r(W, q, mu, phi, c);
+          const double rho = -q[0] / em.D;
+          const double c[3] = {rho, rho * mu * cs, rho * mu * sn};
           consider(c, ContactState3D::Slide);
         }
       }
-      e0 = e1; phi0 = phi1;
+      g0 = g1;
     }
   }
   // 3b. The grid misses two roots in one cell and tangencies: the roots of G from its
