@@ -7,8 +7,10 @@
 #    load balancing, which on a loaded machine could move the cut off every cluster);
 #  * with islands on, every step of a gas and of the clusters ends converged at the
 #    tolerance (the final error over every row, per step in the CSV), on 1 and 2 ranks;
-#  * the gas (-cd_islands auto) has the same number of islands on 1 and 2 ranks, and
-#    islands skip rows there; off skips none;
+#  * the gas (-cd_islands on) has the same number of islands on 1 and 2 ranks, and
+#    islands skip rows there; off skips none; auto leaves them unbuilt on this gas, whose
+#    solves converge in fewer plain sweeps than auto's threshold (20), and runs bitwise as
+#    off; on the clusters (solves of hundreds of sweeps) auto takes them;
 #  * the converged impulses with and without islands agree to the tolerance's precision on
 #    the chain, the lattice and a packing (on forced: each is one island).
 set -u
@@ -49,12 +51,15 @@ for cfg in ("1_orb", "2_orb", "3_orb", "4_orb", "2_metis"):
 sys.exit(1 if bad else 0)
 PY
 
-# The gas with -cd_islands auto (on: the largest island is small), the same islands on 1 and 2 ranks, every step at the tolerance.
+# The gas with -cd_islands on, the same islands on 1 and 2 ranks, every step at the tolerance;
+# auto on the gas (plain: no solve needs 20 sweeps) and on the clusters (islands).
 for np in 1 2; do
-  mpiexec -n $np --oversubscribe "$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands auto -cd_csv "$T/gas$np.csv" -cd_summary "$T/gas$np.json" -cd_quiet > "$T/gas.log" 2>&1 \
+  mpiexec -n $np --oversubscribe "$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands on -cd_csv "$T/gas$np.csv" -cd_summary "$T/gas$np.json" -cd_quiet > "$T/gas.log" 2>&1 \
     || { echo "FAIL: gas on $np ranks"; tail -5 "$T/gas.log"; fail=1; }
 done
-"$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands off -cd_summary "$T/gasoff.json" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: gas islands off"; fail=1; }
+"$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands off -cd_summary "$T/gasoff.json" -cd_csv "$T/gasoff.csv" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: gas islands off"; fail=1; }
+"$SIM" -cd_scene gas -cd_n 3000 -cd_steps 20 -cd_islands auto -cd_summary "$T/gasauto.json" -cd_csv "$T/gasauto.csv" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: gas islands auto"; fail=1; }
+"$SIM" -cd_scene clusters -cd_n $N -cd_steps 3 -cd_islands auto -cd_summary "$T/clauto.json" -cd_csv "$T/clauto.csv" -cd_quiet > /dev/null 2>&1 || { echo "FAIL: clusters islands auto"; fail=1; }
 /usr/bin/python3 - "$T" <<'PY' || fail=1
 import csv, json, sys
 T = sys.argv[1]
@@ -64,7 +69,7 @@ off = json.load(open("%s/gasoff.json" % T))
 for np in (1, 2):
     d = g[np]; isl = d["islands"]
     errs = [float(s["error"]) for s in csv.DictReader(open("%s/gas%d.csv" % (T, np)))]
-    ok = (isl["mode"] == "auto" and isl["solves_on"] == d["steps"] and d["not_converged_steps"] == 0 and len(errs) == 20
+    ok = (isl["mode"] == "on" and isl["solves_on"] == d["steps"] and d["not_converged_steps"] == 0 and len(errs) == 20
           and max(errs) <= 1e-4 and isl["saved_fraction"] > 0.3)
     print(("ok" if ok else "FAIL") + ": gas on %d rank(s): islands %d (largest %d, spanning %d), max error per step %.2e, %d of %d row updates (saved %.2f)"
           % (np, isl["islands_last"], isl["largest"], isl["spanning_ranks"], max(errs), isl["row_updates"], isl["row_updates_full"], isl["saved_fraction"]))
@@ -74,6 +79,24 @@ print(("ok" if ok else "FAIL") + ": gas: the same islands on 1 and 2 ranks (%d, 
 bad |= not ok
 ok = off["islands"]["mode"] == "off" and off["islands"]["solves_on"] == 0 and off["islands"]["saved_fraction"] == 0 and off["not_converged_steps"] == 0
 print(("ok" if ok else "FAIL") + ": gas with -cd_islands off: no island skipped, %d row updates (on: %d)" % (off["contact_updates"], g[1]["contact_updates"]))
+bad |= not ok
+au = json.load(open("%s/gasauto.json" % T))
+def physics(path):  # the CSV without its wall-clock columns (t_detect, ...)
+    rows = list(csv.reader(open(path)))
+    keep = [k for k, c in enumerate(rows[0]) if c not in ("t_detect", "t_assemble", "t_solve", "t_integrate", "t_output", "time_imbalance")]
+    return [[r[k] for k in keep] for r in rows]
+same = physics("%s/gasauto.csv" % T) == physics("%s/gasoff.csv" % T)
+ok = (au["islands"]["mode"] == "auto" and au["islands"]["solves_on"] == 0 and au["contact_updates"] == off["contact_updates"]
+      and au["sweeps_total"] == off["sweeps_total"] and au["sweeps_total"] < 20 * au["steps"] and same)
+print(("ok" if ok else "FAIL") + ": gas with -cd_islands auto: islands not built (solves of %.1f sweeps < 20), the run bitwise that of off (%s)"
+      % (au["sweeps_total"] / max(1, au["steps"]), "same CSV" if same else "CSV differs"))
+bad |= not ok
+ca = json.load(open("%s/clauto.json" % T))
+errs = [float(s["error"]) for s in csv.DictReader(open("%s/clauto.csv" % T))]
+ok = (ca["islands"]["solves_on"] == ca["steps"] and ca["not_converged_steps"] == 0 and max(errs) <= 1e-4
+      and ca["islands"]["saved_fraction"] > 0.1)
+print(("ok" if ok else "FAIL") + ": clusters with -cd_islands auto: islands in %d of %d solves (%.1f sweeps per solve), saved %.2f of the updates, max error %.2e"
+      % (ca["islands"]["solves_on"], ca["steps"], ca["sweeps_total"] / max(1, ca["steps"]), ca["islands"]["saved_fraction"], max(errs)))
 bad |= not ok
 sys.exit(1 if bad else 0)
 PY

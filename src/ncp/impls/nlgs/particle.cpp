@@ -727,6 +727,13 @@ IslandSweepFn pick_island_sweep(bool friction, bool rolling, bool clip)
 constexpr double kIslandShare = 0.5;
 // auto: islands on when the largest island holds less than this share of the rows.
 constexpr double kIslandAutoLargest = 0.5;
+// -cd_islands auto builds the islands only for a solve still short of the tolerance after
+// this many plain sweeps: finding the islands and checking them per island cost about 10
+// sweeps of the same rows (the gas of 10^5 disks: 0.8 ms to build 23 580 rows, 0.3 ms of
+// per-island checks, against 0.1 ms per plain sweep), so a solve that converges in fewer
+// sweeps than this cannot gain from them (its updates drop, its time rises). The decision
+// depends on the solve alone (no history), so a restart continues bit for bit.
+constexpr PetscInt kIslandAutoSweeps = 20;
 
 void islands_stats(const IslandSet &I, bool on, SolveStats *st)
 {
@@ -746,7 +753,9 @@ void islands_stats(const IslandSet &I, bool on, SolveStats *st)
 // active again unless it meets its share; an island that spans ranks is only skipped
 // there (all ranks see its summed residual, so they agree). Islands touching a wall free
 // along its axis are never skipped (the wall couples them all).
-PetscErrorCode solve_islands(NcpSolver Sv, NcpProblem &P, Sweeper &W, const IslandSet &I, double n_glob, SolveStats *st)
+//   it0: plain sweeps already made by this solve (-cd_islands auto): the islands' sweeps
+// continue its count and its budget (max_sweeps), and its row updates are added.
+PetscErrorCode solve_islands(NcpSolver Sv, NcpProblem &P, Sweeper &W, const IslandSet &I, double n_glob, SolveStats *st, PetscInt it0)
 {
   PetscFunctionBeginUser;
   const SolverOptions &o = W.o;
@@ -792,7 +801,7 @@ PetscErrorCode solve_islands(NcpSolver Sv, NcpProblem &P, Sweeper &W, const Isla
   double swept = 0;
   NcpReason reason = NcpReason::DivergedMaxSweeps;
   PetscInt it = 0;
-  for (it = 1; it <= o.max_sweeps; ++it) {
+  for (it = it0 + 1; it <= o.max_sweeps; ++it) {
     if (o.order != SweepOrder::Fixed) W.S.rng.shuffle(groups);
     for (PetscInt a : act) d2[a] = r2[a] = 0;
     const double t0 = MPI_Wtime();
@@ -866,7 +875,7 @@ PetscErrorCode solve_islands(NcpSolver Sv, NcpProblem &P, Sweeper &W, const Isla
   // returned iterate (the loop ends after a check, or at max_sweeps, which is one).
   double gs = swept;
   if (W.size > 1) PetscCallMPI(MPI_Allreduce(&swept, &gs, 1, MPI_DOUBLE, MPI_SUM, P.comm));
-  st->contact_updates = gs;
+  st->contact_updates += gs;
   st->row_updates_full = n_glob * (double)st->sweeps;
   if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
   NcpSetReason(st, reason);
@@ -950,27 +959,40 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     PetscFunctionReturn(0);
   }
   const bool use_coarse = o.coarse_slab > 0 && W.var == Variant::NLGS;
-  // Islands (-cd_islands): nlgs with the natural-map test and no coarse correction.
-  if (W.var == Variant::NLGS && o.islands != IslandsMode::Off) {
+  // Islands (-cd_islands): nlgs with the natural-map test and no coarse correction. on:
+  // from the first sweep; auto: after kIslandAutoSweeps plain sweeps short of the
+  // tolerance, when the largest island holds less than kIslandAutoLargest of the rows.
+  const bool islands_ok = W.var == Variant::NLGS && o.islands != IslandsMode::Off;
+  if (islands_ok)
     PetscCheck(o.islands != IslandsMode::On || (!track && !use_coarse), P.comm, PETSC_ERR_SUP,
                "-cd_islands on: islands run with the natural-map test (-cd_convergence natural) and without -cd_coarse_slab");
-    if (!track && !use_coarse) {
-      if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
-      IslandsState &is = *static_cast<IslandsState *>(P.islands_state.get());
-      bool reuse = false;
-      const double ti = MPI_Wtime();
-      PetscCall(NcpIslandsCacheCheck(P, o.omega, &is.cache, &reuse));
-      IslandSet &I = is.set;
-      if (!reuse) PetscCall(NcpIslandsBuild(P, o.omega, is.cache, &I));
-      st->time_islands = MPI_Wtime() - ti;
-      st->islands_reused = reuse;
-      const bool on = o.islands == IslandsMode::On || I.largest < kIslandAutoLargest * n_owned_glob;
-      islands_stats(I, on, st);
-      if (on) {
-        PetscCall(solve_islands(Sv, P, W, I, n_owned_glob, st));
-        PetscFunctionReturn(0);
-      }
+  // Builds the islands of P's rows (or takes them again), records them in st; *on: solve over them.
+  auto islands_build = [&](bool *on, IslandSet **Iout) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
+    IslandsState &is = *static_cast<IslandsState *>(P.islands_state.get());
+    bool reuse = false;
+    const double ti = MPI_Wtime();
+    PetscCall(NcpIslandsCacheCheck(P, o.omega, &is.cache, &reuse));
+    IslandSet &I = is.set;
+    if (!reuse) PetscCall(NcpIslandsBuild(P, o.omega, is.cache, &I));
+    st->time_islands = MPI_Wtime() - ti;
+    st->islands_reused = reuse;
+    *on = o.islands == IslandsMode::On || I.largest < kIslandAutoLargest * n_owned_glob;
+    islands_stats(I, *on, st);
+    *Iout = &I;
+    PetscFunctionReturn(0);
+  };
+  bool islands_defer = false;
+  if (islands_ok && !track && !use_coarse) {
+    if (o.islands == IslandsMode::On) {
+      bool on = false;
+      IslandSet *I = nullptr;
+      PetscCall(islands_build(&on, &I));
+      PetscCall(solve_islands(Sv, P, W, *I, n_owned_glob, st, 0));
+      PetscFunctionReturn(0);
     }
+    islands_defer = !o.settled;  // with -cd_settled, auto leaves the skipping to the settled rows
   }
   CoarseSlabs coarse;
   if (use_coarse) {
@@ -1033,6 +1055,16 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     if (r != NcpReason::Iterating) {
       reason = r;
       break;
+    }
+    if (islands_defer && it == kIslandAutoSweeps && it < o.max_sweeps) {
+      islands_defer = false;
+      bool on = false;
+      IslandSet *I = nullptr;
+      PetscCall(islands_build(&on, &I));
+      if (on) {
+        PetscCall(solve_islands(Sv, P, W, *I, n_owned_glob, st, it));
+        PetscFunctionReturn(0);
+      }
     }
   }
   st->sweeps = std::min(it, o.max_sweeps);
@@ -1298,7 +1330,7 @@ PetscErrorCode setfromoptions(NcpSolver Sv, PetscOptionItems *PetscOptionsObject
   PetscInt isl = (PetscInt)o.islands;
   if (var == Variant::NLGS) {
     const char *islands[] = {"auto", "on", "off"};
-    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto (the default): on when the largest island holds < 50% of the rows (dilute scenes: the gas; the scenes' preparations set off); on; off (the plain sweep)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
+    PetscCall(PetscOptionsEList("-islands", "Particle path, nlgs: sweep the connected components of the contact graph (bodies linked by candidate rows; walls do not link) separately and skip the ones that met their share of the tolerance; a lone row between free bodies is solved in one update. auto (the default): a solve still short of the tolerance after 20 plain sweeps goes on over the islands when the largest holds < 50% of the rows (solves of fewer sweeps cannot gain: finding and checking the islands costs ~10 sweeps; the scenes' preparations set off; not with -settled); on: from the first sweep; off (the plain sweep)", "NcpSolverSetFromOptions", islands, 3, islands[isl], &isl, &set));
     PetscCall(PetscOptionsBool("-settled", "Particle path, nlgs (natural-map test, no rolling friction; not inside -islands' sweep): skip settled rows: a row is not updated while the velocity changes of its two bodies since its last update (by any row, also across ranks) stay below -settled_rtol tol ||q|| / sqrt(rows), or for an open row below its opening velocity; the stopping test still covers every row", "NcpSolverSetFromOptions", o.settled, &o.settled, &set));
     PetscCall(NscdOptionsInt("-settled_sweeps", "Particle path, nlgs: updates in a row that changed its contact velocity by less than the threshold before a row may be skipped (-settled)", "NcpSolverSetFromOptions", o.settled_sweeps, &o.settled_sweeps, &set));
     PetscCall(NscdOptionsInt("-settled_period", "Particle path, nlgs: a skipped row is updated again after at most this many sweeps (-settled)", "NcpSolverSetFromOptions", o.settled_period, &o.settled_period, &set));
