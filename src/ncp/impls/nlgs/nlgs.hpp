@@ -76,6 +76,7 @@ PetscErrorCode NcpIslandsCacheCheck(NcpProblem &P, double omega, IslandCache *c,
 struct IslandsState {
   IslandSet set;
   IslandCache cache;
+  PetscInt auto_skip = 0;  // -cd_islands auto: solves left that do not look for islands (after one big island)
 };
 // Collective: the islands of P's current rows (O(rows + bodies) and two gathers of the
 // boundary bodies' labels). omega, rolling: whether one update solves a lone row exactly.

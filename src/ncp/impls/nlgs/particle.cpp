@@ -734,6 +734,13 @@ constexpr double kIslandAutoLargest = 0.5;
 // sweeps than this cannot gain from them (its updates drop, its time rises). The decision
 // depends on the solve alone (no history), so a restart continues bit for bit.
 constexpr PetscInt kIslandAutoSweeps = 20;
+// After a solve whose largest island held more than kIslandAutoLargest of the rows (a dense
+// scene: one big island), auto does not look for islands in the next this many solves (a
+// dense scene whose rows change every step, the shear cell, paid ~2% of its step for
+// finding the same one island again). A scene that turns dilute within them goes over
+// islands up to this many solves later, and a restart inside such a window looks at once:
+// only then do a continued and a restarted run part (dense scenes are not affected).
+constexpr PetscInt kIslandAutoDenseSkip = 16;
 
 void islands_stats(const IslandSet &I, bool on, SolveStats *st)
 {
@@ -1014,6 +1021,7 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
   }
   NcpReason reason = NcpReason::DivergedMaxSweeps;
   PetscInt it = 0;
+  bool error_current = false;  // st's natural-map error is that of the current iterate
   for (it = 1; it <= o.max_sweeps; ++it) {
     acc.sum_abs = acc.n = acc.fail1 = acc.fail2 = 0;
     acc.alpha_abs = ravg_prev > 0 ? o.alpha * ravg_prev * ravg_prev : 0.0;
@@ -1028,6 +1036,7 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     else PetscCall(W.sweep(it, &st->time_sweeps));
     const double t1 = MPI_Wtime();
     st->contact_updates += n_owned_glob;
+    error_current = false;
     NcpReason r = NcpReason::Iterating;
     NcpMonitorInfo info;
     info.sweep = it;
@@ -1040,6 +1049,7 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     }
     if (!track && (it % o.check_interval == 0 || it == o.max_sweeps)) {
       PetscCall(final_error(P, st));
+      error_current = true;
       r = test.check(it, st->error, st->error_signorini, false);
       info.error = NcpConvergenceTest::value(st->error, st->error_signorini);
       checked = true;
@@ -1058,9 +1068,15 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     }
     if (islands_defer && it == kIslandAutoSweeps && it < o.max_sweeps) {
       islands_defer = false;
+      if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
+      IslandsState &is = *static_cast<IslandsState *>(P.islands_state.get());
       bool on = false;
       IslandSet *I = nullptr;
-      PetscCall(islands_build(&on, &I));
+      if (is.auto_skip > 0) is.auto_skip--;  // one big island lately: do not look (the same on every rank)
+      else {
+        PetscCall(islands_build(&on, &I));
+        if (!on) is.auto_skip = kIslandAutoDenseSkip;
+      }
       if (on) {
         PetscCall(solve_islands(Sv, P, W, *I, n_owned_glob, st, it));
         PetscFunctionReturn(0);
@@ -1077,7 +1093,9 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     st->settled_on = true;
     st->settled_skipped = st->row_updates_full - made;
   }
-  PetscCall(final_error(P, st));
+  // The final error over every row, unless the loop ended on a natural-map check of this
+  // iterate (a stop or max_sweeps, which is always checked): then it is that check's.
+  if (!error_current) PetscCall(final_error(P, st));
   if (!std::isfinite(st->error)) reason = NcpReason::DivergedNanOrInf;
   NcpSetReason(st, reason);
   PetscFunctionReturn(0);
