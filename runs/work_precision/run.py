@@ -25,7 +25,10 @@ in x (periodic in x, so the copies join without seams; as nscd-bench tiles), asp
 Every point then loads the snapshot (-cd_load ... -cd_steps 1 -cd_from_scratch).
 
 Usage: run.py [--build DIR] [--work DIR] [--quick] [--reps 3] [--only p1000,p10000_mu0,fclib,...]
-Writes work_precision.csv (merged: rows of the problems run are replaced); plot.py draws
+              [--variants "nlgs,newton,..."]
+newton (issue 14): FCLIB files and the packings of 10^3 and 10^4 disks on 1 and 2 ranks;
+its caps count Newton iterations (FCLIB 500, 10^3 300, 10^4 100).
+Writes work_precision.csv (merged: rows of the (problem, variant) series run are replaced); plot.py draws
 the figures and the tables of docs/results.md."""
 import argparse, csv, json, os, shutil, subprocess, sys, tempfile, time
 
@@ -37,6 +40,7 @@ ap.add_argument("--reps", type=int, default=3)
 ap.add_argument("--quick", action="store_true", help="1 repetition, caps / 5, no 10^5, no 4 ranks (4 min here)")
 ap.add_argument("--only", default="", help="comma-separated problem keys: p1000 p1000_mu0 p10000 p10000_mu0 p100000 fclib")
 ap.add_argument("--csv", default=os.path.join(here, "work_precision.csv"))
+ap.add_argument("--variants", default="", help="comma-separated variant names to run (default all); the CSV keeps the other variants' rows")
 args = ap.parse_args()
 if args.quick:
     args.reps = 1
@@ -209,7 +213,12 @@ FRICTIONLESS_VARIANTS = [("nlgs blocked", NLGS + ["-cd_nlgs_order", "blocked"]),
 # FCLIB (nscd-solve): nlgs and jacobi accelerated by the wrapping type anderson (nscd-solve's
 # default), and their plain sweeps for reference.
 FCLIB_VARIANTS = [("nlgs", "anderson", []), ("jacobi", "anderson", ["-cd_npc_solver_type", "jacobi"]), ("apgd", "apgd", []),
-                  ("nlgs plain", "nlgs", []), ("jacobi plain", "jacobi", [])]
+                  ("nlgs plain", "nlgs", []), ("jacobi plain", "jacobi", []), ("newton", "newton", [])]
+# newton (issue 14 part 3): the caps count Newton iterations, not sweeps (each a linear
+# solve: GMRES + block Jacobi ILU, MUMPS LU after a KSP failure); not on 10^5 disks.
+PART_VARIANTS.append(("newton", ["-cd_solver_type", "newton"], (1, 2)))
+NEWTON_CAP = {"fclib": 500, 1000: 300, 10000: 100}
+want = set(filter(None, args.variants.split(",")))
 q = 5 if args.quick else 1
 CAPS = {1000: 50000 // q, 10000: 10000 // q, 100000: 1000}  # sweep caps
 only = set(filter(None, args.only.split(",")))
@@ -222,7 +231,7 @@ rows_new, done = [], set()
 def flush():
     old = []
     if os.path.exists(args.csv):
-        old = [r for r in csv.DictReader(open(args.csv)) if r["problem"] not in done]
+        old = [r for r in csv.DictReader(open(args.csv)) if (r["problem"], r["variant"]) not in done]
     with open(args.csv, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
@@ -236,10 +245,12 @@ if "fclib" in only:
         if not fn.endswith(".hdf5"):
             continue
         prob = fn.replace(".hdf5", "")
-        done.add(prob)
         for name, solver, extra in FCLIB_VARIANTS:
+            if want and name not in want:
+                continue
+            done.add((prob, name))
             series(prob, "", name, 1, lambda tol, cap, fn=fn, s=solver, e=extra: solve_point(os.path.join(data, fn), s, tol, cap, e),
-                   FCLIB_TOLS, 10000, args.reps, rows_new)
+                   FCLIB_TOLS, NEWTON_CAP["fclib"] if name == "newton" else 10000, args.reps, rows_new)
         flush()
 
 h5 = {}
@@ -256,18 +267,21 @@ for n in (1000, 10000, 100000):
         h5[n] = build_packing(n, 5000 if n == 1000 else 40000)
     if "p%d" % n in only:
         prob = "packing %d" % n
-        done.add(prob)
         for name, opts, ranks in PART_VARIANTS:
+            if (want and name not in want) or (name == "newton" and n not in NEWTON_CAP):
+                continue
+            done.add((prob, name))
             for np_ in ranks:
                 if np_ > 1 and n == 1000:
                     continue  # ranks > 1 at 10^4 and 10^5 only
                 if np_ == 4 and args.quick:
                     continue
-                cap = CAPS[n]
+                cap = NEWTON_CAP[n] if name == "newton" else CAPS[n]
                 series(prob, n, name, np_, lambda tol, cap, o=opts, np_=np_: sim_point(h5[n], n, o, np_, tol, cap), TOLS, cap,
                        args.reps if np_ <= 2 else 1, rows_new)
                 flush()
-        if n == 1000:  # colored on one rank is the nlgs blocked sweep: one check
+        if n == 1000 and (not want or "colored" in want):  # colored on one rank is the nlgs blocked sweep: one check
+            done.add((prob, "colored"))
             series(prob, n, "colored", 1, lambda tol, cap: sim_point(h5[n], n, ["-cd_solver_type", "colored"], 1, tol, cap),
                    TOLS, CAPS[n], args.reps, rows_new)
             flush()

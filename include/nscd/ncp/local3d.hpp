@@ -119,18 +119,22 @@ inline void slide_r(const double W[9], const double q[3], double mu, double phi,
 // The 5 Fourier coefficients of G (a0, a1, b1, a2, b2: G = a0 + a1 cos + b1 sin + a2 cos 2
 // + b2 sin 2) from its 8 samples at the angles 2 pi j / 8 (exact for a trigonometric
 // polynomial of degree 2; the samples' cosines and sines are tabulated, no transcendentals).
-inline void slide_coeffs(const double W[9], const double q[3], double mu, double f[5])
+// The same for H (slide_eval's e . (D u_T), also of degree 2) in fh.
+inline void slide_coeffs(const double W[9], const double q[3], double mu, double f[5], double fh[5])
 {
   constexpr double h = 0.70710678118654752440;
   static const double C[8] = {1, h, 0, -h, -1, -h, 0, h}, S[8] = {0, h, 1, h, 0, -h, -1, -h};
   static const double C2[8] = {1, 0, -1, 0, 1, 0, -1, 0}, S2[8] = {0, 1, 0, -1, 0, 1, 0, -1};
-  f[0] = f[1] = f[2] = f[3] = f[4] = 0;
+  for (int k = 0; k < 5; ++k) f[k] = fh[k] = 0;
   for (int j = 0; j < 8; ++j) {
-    const double g = slide_eval_cs(W, q, mu, C[j], S[j]).G;
+    const SlideEval e = slide_eval_cs(W, q, mu, C[j], S[j]);
+    const double g = e.G, hh = e.H;
     f[0] += g; f[1] += g * C[j]; f[2] += g * S[j]; f[3] += g * C2[j]; f[4] += g * S2[j];
+    fh[0] += hh; fh[1] += hh * C[j]; fh[2] += hh * S[j]; fh[3] += hh * C2[j]; fh[4] += hh * S2[j];
   }
   f[0] *= 0.125;
-  for (int k = 1; k < 5; ++k) f[k] *= 0.25;
+  fh[0] *= 0.125;
+  for (int k = 1; k < 5; ++k) { f[k] *= 0.25; fh[k] *= 0.25; }
 }
 // The bracketing grid of the slide search: cos and sin of k h and 2 k h, h = 2 pi / 96,
 // k = 0 .. 96 (computed once).
@@ -314,13 +318,25 @@ inline ContactState3D solve_local_3d(const double W[9], const double q[3], doubl
   // tabulated cosines), refine each by a bracketed Newton iteration, keep admissible ones.
   {
     const SlideGrid &grid = slide_grid();
-    double f[5];
-    slide_coeffs(W, q, mu, f);
-    auto Gk = [&](int k) { return f[0] + f[1] * grid.c[k] + f[2] * grid.s[k] + f[3] * grid.c2[k] + f[4] * grid.s2[k]; };
-    double g0 = Gk(0);
+    double f[5], fh[5];
+    slide_coeffs(W, q, mu, f, fh);
+    // A root is admissible only where H <= thrH (below). H varies by at most h LH over a
+    // cell, so a cell where H exceeds thrH + h LH at both ends (a multiple of round-off
+    // added for the Fourier form) holds no admissible root and is not refined: the same
+    // candidates as refining every cell.
+    const double hcell = 6.283185307179586 / kSlideGrid;
+    const double LH = std::abs(fh[1]) + std::abs(fh[2]) + 2 * (std::abs(fh[3]) + std::abs(fh[4]));
+    const double Dmax = std::abs(W[0]) + mu * (std::abs(W[1]) + std::abs(W[2]));
+    const double thrH = 1e-12 * (Dmax * std::sqrt(qq) + 1e-300);
+    const double skipH = thrH + hcell * LH + 1e-12 * (std::abs(fh[0]) + LH);
+    auto Hk = [&](int k) { return fh[0] + fh[1] * grid.c[k] + fh[2] * grid.s[k] + fh[3] * grid.c2[k] + fh[4] * grid.s2[k]; };
+    // G on the grid in one vectorisable pass, then the scan for sign changes.
+    double gk[kSlideGrid + 1];
+    for (int k = 0; k <= kSlideGrid; ++k) gk[k] = f[0] + f[1] * grid.c[k] + f[2] * grid.s[k] + f[3] * grid.c2[k] + f[4] * grid.s2[k];
+    double g0 = gk[0];
     for (int k = 1; k <= kSlideGrid; ++k) {
-      const double g1 = Gk(k);
-      if ((g0 <= 0 && g1 >= 0) || (g0 >= 0 && g1 <= 0)) {
+      const double g1 = gk[k];
+      if (((g0 <= 0 && g1 >= 0) || (g0 >= 0 && g1 <= 0)) && std::min(Hk(k - 1), Hk(k)) <= skipH) {
         double cs, sn;
         slide_root_in(f, grid, k, g0, cs, sn);
         const SlideEval em = slide_eval_cs(W, q, mu, cs, sn);
