@@ -108,12 +108,16 @@ inline SlideEval slide_eval(const double W[9], const double q[3], double mu, dou
 {
   return slide_eval_cs(W, q, mu, std::cos(phi), std::sin(phi));
 }
+// The slide candidate at cos(phi) = c, sin(phi) = s with D its denominator (slide_eval).
+inline void slide_r_cs(const double q[3], double mu, double D, double c, double s, double r[3])
+{
+  const double rho = -q[0] / D;
+  r[0] = rho; r[1] = rho * mu * c; r[2] = rho * mu * s;
+}
 inline void slide_r(const double W[9], const double q[3], double mu, double phi, double r[3])
 {
   const double c = std::cos(phi), s = std::sin(phi);
-  const double D = W[0] + mu * (W[1] * c + W[2] * s);
-  const double rho = -q[0] / D;
-  r[0] = rho; r[1] = rho * mu * c; r[2] = rho * mu * s;
+  slide_r_cs(q, mu, W[0] + mu * (W[1] * c + W[2] * s), c, s, r);
 }
 
 // The 5 Fourier coefficients of G (a0, a1, b1, a2, b2: G = a0 + a1 cos + b1 sin + a2 cos 2
@@ -139,11 +143,14 @@ inline void slide_coeffs(const double W[9], const double q[3], double mu, double
 // The bracketing grid of the slide search: cos and sin of k h and 2 k h, h = 2 pi / 96,
 // k = 0 .. 96 (computed once).
 constexpr int kSlideGrid = 96;
+constexpr double kSlideCell = 6.283185307179586 / kSlideGrid;  // h
 struct SlideGrid {
   double c[kSlideGrid + 1], s[kSlideGrid + 1], c2[kSlideGrid + 1], s2[kSlideGrid + 1];
+  // f's Fourier form (slide_coeffs) at grid angle k
+  double eval(const double f[5], int k) const { return f[0] + f[1] * c[k] + f[2] * s[k] + f[3] * c2[k] + f[4] * s2[k]; }
   SlideGrid()
   {
-    const double h = 6.283185307179586 / kSlideGrid;
+    const double h = kSlideCell;
     for (int k = 0; k <= kSlideGrid; ++k) {
       c[k] = std::cos(k * h); s[k] = std::sin(k * h);
       c2[k] = std::cos(2 * k * h); s2[k] = std::sin(2 * k * h);
@@ -172,7 +179,7 @@ inline void rotate_small(double c0, double s0, double d, double &c, double &s)
 // its cosine and sine in c, s (no transcendentals: rotate_small from the grid's table).
 inline double slide_root_in(const double f[5], const SlideGrid &grid, int k, double g0, double &c, double &s)
 {
-  const double h = 6.283185307179586 / kSlideGrid;
+  const double h = kSlideCell;
   const double c0 = grid.c[k - 1], s0 = grid.s[k - 1];
   auto G = [&](double d, double &dg) {
     rotate_small(c0, s0, d, c, s);
@@ -324,25 +331,23 @@ inline ContactState3D solve_local_3d(const double W[9], const double q[3], doubl
     // cell, so a cell where H exceeds thrH + h LH at both ends (a multiple of round-off
     // added for the Fourier form) holds no admissible root and is not refined: the same
     // candidates as refining every cell.
-    const double hcell = 6.283185307179586 / kSlideGrid;
     const double LH = std::abs(fh[1]) + std::abs(fh[2]) + 2 * (std::abs(fh[3]) + std::abs(fh[4]));
     const double Dmax = std::abs(W[0]) + mu * (std::abs(W[1]) + std::abs(W[2]));
     const double thrH = 1e-12 * (Dmax * std::sqrt(qq) + 1e-300);
-    const double skipH = thrH + hcell * LH + 1e-12 * (std::abs(fh[0]) + LH);
-    auto Hk = [&](int k) { return fh[0] + fh[1] * grid.c[k] + fh[2] * grid.s[k] + fh[3] * grid.c2[k] + fh[4] * grid.s2[k]; };
+    const double skipH = thrH + kSlideCell * LH + 1e-12 * (std::abs(fh[0]) + LH);
     // G on the grid in one vectorisable pass, then the scan for sign changes.
     double gk[kSlideGrid + 1];
-    for (int k = 0; k <= kSlideGrid; ++k) gk[k] = f[0] + f[1] * grid.c[k] + f[2] * grid.s[k] + f[3] * grid.c2[k] + f[4] * grid.s2[k];
+    for (int k = 0; k <= kSlideGrid; ++k) gk[k] = grid.eval(f, k);
     double g0 = gk[0];
     for (int k = 1; k <= kSlideGrid; ++k) {
       const double g1 = gk[k];
-      if (((g0 <= 0 && g1 >= 0) || (g0 >= 0 && g1 <= 0)) && std::min(Hk(k - 1), Hk(k)) <= skipH) {
+      if (((g0 <= 0 && g1 >= 0) || (g0 >= 0 && g1 <= 0)) && std::min(grid.eval(fh, k - 1), grid.eval(fh, k)) <= skipH) {
         double cs, sn;
         slide_root_in(f, grid, k, g0, cs, sn);
         const SlideEval em = slide_eval_cs(W, q, mu, cs, sn);
         if (em.D > 0 && em.H <= 1e-12 * (std::abs(em.D) * std::sqrt(qq) + 1e-300)) {
-          const double rho = -q[0] / em.D;
-          const double c[3] = {rho, rho * mu * cs, rho * mu * sn};
+          double c[3];
+          slide_r_cs(q, mu, em.D, cs, sn, c);
           consider(c, ContactState3D::Slide);
         }
       }

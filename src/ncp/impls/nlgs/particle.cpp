@@ -973,11 +973,15 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
   if (islands_ok)
     PetscCheck(o.islands != IslandsMode::On || (!track && !use_coarse), P.comm, PETSC_ERR_SUP,
                "-cd_islands on: islands run with the natural-map test (-cd_convergence natural) and without -cd_coarse_slab");
+  // P's islands state, kept between solves (made on first use).
+  auto islands_state = [&]() -> IslandsState & {
+    if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
+    return *static_cast<IslandsState *>(P.islands_state.get());
+  };
   // Builds the islands of P's rows (or takes them again), records them in st; *on: solve over them.
   auto islands_build = [&](bool *on, IslandSet **Iout) -> PetscErrorCode {
     PetscFunctionBeginUser;
-    if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
-    IslandsState &is = *static_cast<IslandsState *>(P.islands_state.get());
+    IslandsState &is = islands_state();
     bool reuse = false;
     const double ti = MPI_Wtime();
     PetscCall(NcpIslandsCacheCheck(P, o.omega, &is.cache, &reuse));
@@ -1068,8 +1072,7 @@ PetscErrorCode solve_particle(NcpSolver Sv, NcpProblem &P, SolveStats *st)
     }
     if (islands_defer && it == kIslandAutoSweeps && it < o.max_sweeps) {
       islands_defer = false;
-      if (!P.islands_state) P.islands_state = std::make_shared<IslandsState>();
-      IslandsState &is = *static_cast<IslandsState *>(P.islands_state.get());
+      IslandsState &is = islands_state();
       bool on = false;
       IslandSet *I = nullptr;
       if (is.auto_skip > 0) is.auto_skip--;  // one big island lately: do not look (the same on every rank)
