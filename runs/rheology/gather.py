@@ -194,6 +194,16 @@ def wmean(vals, errs, w):
         return m, math.nan
     return m, float(np.sqrt(np.nansum((w * errs) ** 2)) / np.sum(w))
 
+# The halves test (issue 15: "the two halves of its sampling window agree within their error
+# bars"): z = (m2 - m1) / sqrt(e1^2 + e2^2), agree when |z| <= HALVES_Z. Calibrated on
+# stationary AR(1) series with the study's tau and lengths (calibrate.py, docs/results.md
+# "How the convergence tests were calibrated"): the literal |m1 - m2| <= e1 + e2 (|z| <~
+# 1.41) fails 20-24 % of stationary series at 100-200 tau per quantity, so about half of the
+# stationary points would fail it on four quantities; |z| <= 2 fails 7-9 % (11-17 % at
+# 25-50 tau). The literal test is kept as *_halves_agree_sum and converged_sum.
+HALVES_Z = 2.0
+
+
 def halves(x, ratio_den=None):
     n = len(x)
     h = n // 2
@@ -201,8 +211,11 @@ def halves(x, ratio_den=None):
         a, b = ts.block_average(x[:h]), ts.block_average(x[h:])
     else:
         a, b = ts.ratio_block_average(x[:h], ratio_den[:h]), ts.ratio_block_average(x[h:], ratio_den[h:])
-    agree = bool(abs(a["mean"] - b["mean"]) <= (a["error"] + b["error"])) if np.isfinite(a["error"]) and np.isfinite(b["error"]) else False
-    return a["mean"], a["error"], b["mean"], b["error"], agree
+    ok = np.isfinite(a["error"]) and np.isfinite(b["error"]) and math.hypot(a["error"], b["error"]) > 0
+    z = float((b["mean"] - a["mean"]) / math.hypot(a["error"], b["error"])) if ok else math.nan
+    agree = bool(ok and abs(z) <= HALVES_Z)
+    literal = bool(ok and abs(a["mean"] - b["mean"]) <= (a["error"] + b["error"]))
+    return a["mean"], a["error"], b["mean"], b["error"], agree, z, literal
 
 
 def analyse(s, name, a, ch):
@@ -233,14 +246,19 @@ def analyse(s, name, a, ch):
         p[key], p[key + "_err"], p[key + "_tau"] = e["mean"], e["error"], e["tau"]
     e = ts.ratio_block_average(a["wall_ft"][sl], a["wall_fn"][sl])
     p["mu_wall"], p["mu_wall_err"] = e["mean"], e["error"]
-    conv = True
+    conv = conv_sum = True
     for key, col, den in [("mu_stress", "mu_eff_stress", None), ("mu_wall", "wall_ft", "wall_fn"),
                           ("nu", "solid_fraction", None), ("I_bulk", "inertial_number", None)]:
         h = halves(a[col][sl], a[den][sl] if den else None)
         p[key + "_half1"], p[key + "_half1_err"], p[key + "_half2"], p[key + "_half2_err"] = h[:4]
         p[key + "_halves_agree"] = h[4]
+        p[key + "_halves_z"] = h[5]
+        p[key + "_halves_agree_sum"] = h[6]
         conv = conv and h[4]
+        conv_sum = conv_sum and h[6]
     p["converged"] = bool(conv and st["reached"])
+    p["converged_sum"] = bool(conv_sum and st["reached"])
+    p["halves_max_abs_z"] = float(max(abs(p[k + "_halves_z"]) for k in ("mu_stress", "mu_wall", "nu", "I_bulk")))
     # Z, nu_bulk and the profiles: chunk averages over the chunks mostly after t_ss
     chunks = ch["chunks"]
     use = [c for c in chunks if c["t_begin"] is not None and (c["t_begin"] + c["t_end"]) / 2 >= t_from]
@@ -320,14 +338,14 @@ def fit_nu(I, nu, err):
 def write_table(points, fits):
     f = lambda x, e, d=3: ("%.*f +- %.*f" % (d, x, d, e)) if np.isfinite(e) else ("%.*f" % (d, x))
     g = lambda x, e: ("%.2g +- %.1g" % (x, e)) if np.isfinite(e) else ("%.2g" % x)
-    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | averages over | t_ss (issue 15) | halves agree | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.6, ratio of time averages | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
+    L = ["| set | V | start | t run | shear dist. 2Vt | t_ss (strict) | averages over | t_ss (issue 15) | halves agree, abs z <= 2 | I (profile) | I_bulk (mean of per-sample) | I_boundary | mu_eff 5.6 | mu_eff 5.6, ratio of time averages | mu_eff 5.7 | nu (cell) | nu (bulk) | Z | CPU min |",
          "| --- " * 19 + "|"]
     for p in points:
         L.append("| %d | %g | %s | %.0f | %.0f | %s | %.0f-%.0f | %s | %s | %s | %s | %.2g | %s | %s | %s | %s | %s | %s | %.1f |" % (
             p["set"], p["V"], p["start"], p["t_total"], p["shear_distance"],
             ("%.0f" % p["t_ss"]) if p["steady"] else "not steady", p["t_avg_from"], p["t_avg_to"],
             ("%.0f" % p["t_ss_issue15"]) if np.isfinite(p["t_ss_issue15"]) else "-",
-            ("yes" if p["converged"] else "no") if p["steady"] else "-",
+            ("%s (max abs z %.1f)" % ("yes" if p["converged"] else "no", p["halves_max_abs_z"])) if p["steady"] else "- (%.1f)" % p["halves_max_abs_z"],
             g(p["I_prof"], p["I_prof_err"]), g(p["I_bulk"], p["I_bulk_err"]), p["I_prof_boundary"],
             f(p["mu_stress"], p["mu_stress_err"]), f(p["mu_stress_tavg"], p["mu_stress_tavg_err"]), f(p["mu_wall"], p["mu_wall_err"]), f(p["nu"], p["nu_err"], 4),
             f(p["nu_bulk"], p["nu_bulk_err"], 4), f(p["Z"], p["Z_err"], 2), p["cpu_minutes"]))
