@@ -38,6 +38,15 @@ for np in 1 3; do
   check $np fc3d-fclib-boxes-stack-48.hdf5 anderson 1e-6
   check $np fc3d-fclib-boxes-stack-48.hdf5 "anderson -cd_npc_solver_type jacobi -cd_anderson_m 20" 1e-6
 done
+# The race's window is an option: on the boxes stack (1 rank) the default window (500
+# sweeps) starts no race, a window of 50 starts at least one, and both converge.
+races() { "$S" "$D/fc3d-fclib-boxes-stack-48.hdf5" -cd_solver_type anderson -cd_tol 1e-6 -cd_max_sweeps 20000 "$@" 2>&1 | tail -1 |
+  /usr/bin/python3 -c 'import json, sys; d = json.loads(sys.stdin.read()); assert d["status"] == "converged", d; print(d["anderson_races"])'; }
+r0=$(races) && r1=$(races -cd_anderson_window 50) && [ "$r0" = 0 ] && [ "$r1" -ge 1 ] \
+  && echo "ok: anderson races on the boxes stack: $r0 (default window), $r1 (window 50)" \
+  || { echo "FAIL: -cd_anderson_window: races $r0 / $r1"; fail=1; }
+if out=$("$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_anderson_window -3 2>&1); then echo "FAIL: -cd_anderson_window -3 accepted"; fail=1
+else echo "$out" | grep -q -- "-cd_anderson_window must be >= 0" && echo "ok: -cd_anderson_window -3 rejected" || { echo "FAIL: message: $out"; fail=1; }; fi
 # newton to 1e-10 on every file (1 and 3 ranks), its KSP options accepted under -cd_options_strict.
 for np in 1 3; do
   for f in fc2d-siconos-problem00031.hdf5 fc2d-siconos-problem00071.hdf5 fc3d-fclib-boxes-stack-48.hdf5 fc3d-lmgc90-periobox-60.hdf5; do

@@ -135,6 +135,8 @@ struct SolverOptions {
   // anderson (the wrapping type): the inner sweep type, the window m of the mixing.
   std::string npc_type = "nlgs";
   PetscInt anderson_m = 20;
+  PetscInt anderson_window = 0;  // sweeps in which the best error must halve (0: max(100, 25 m))
+  PetscInt anderson_race = 0;    // sweeps of each iterate that end an undecided race (0: the window)
   // newton: Armijo halvings before the fallback, nlgs sweeps of a fallback (0: none), the
   // KSP's relative tolerance min(forcing, error) (0: the KSP's own -cd_newton_ksp_rtol).
   PetscInt newton_ls_max = 20;

@@ -14,12 +14,13 @@
 // The acceleration can also hurt: on a dense frictional 2D packing (tests/test_export.cpp,
 // 191 contacts) it stagnates near 1e-3 where the plain sweeps reach 1e-8 in 45 000
 // sweeps, whatever m, damping or period of the extrapolation. So whenever the best error
-// of the accelerated iterate fails to halve within max(100, 25 m) of its sweeps, a plain
+// of the accelerated iterate fails to halve within max(100, 25 m) of its sweeps (the
+// stagnation window, -cd_anderson_window), a plain
 // iterate is started from its best iterate and both are swept side by side (a race, two
 // sweeps per iteration) until one's best error is 10 times below the other's: the loser
 // is dropped (a lost plain iterate only ends the race: the next stagnant window starts
 // another one; a lost accelerated iterate leaves the plain one for the rest of the
-// solve). A race still undecided after max(100, 25 m) sweeps of each (both iterates
+// solve). A race still undecided after as many sweeps of each (-cd_anderson_race; both iterates
 // stalled alike: the race doubled the cost of every sweep, and an accelerated sweep costs
 // several plain ones in 2D) keeps the plain iterate, unless the accelerated one is ahead,
 // which then starts its next race only after a window twice as long. The first to reach
@@ -28,6 +29,12 @@
 // before their slow rate shows (boxes stack, jacobi, 3 ranks: x 0.73 in 500 plain
 // sweeps against x 0.82 in the stagnant accelerated window, and hundreds of times
 // slower than the accelerated iterate afterwards).
+// Why these lengths (session 8, runs/acceleration, docs/results.md): shorter ones cut the
+// fixed cost of a stalled 2D solve (two windows and a race, ~1500 accelerated sweeps, each
+// several plain ones, before the plain iterate goes on alone: 1.1-1.7x plain nlgs's time
+// on exported 100-disk packings), but a window of 100 lets a plain iterate's quick start
+// win an undecided race and then stall (anderson(jacobi), boxes stack, 2 ranks: 1.4e-4
+// after 10^4 sweeps, whatever the race length 100-500).
 #include "nscd/base/options.hpp"
 
 #include <cmath>
@@ -183,7 +190,8 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   PetscFunctionBeginUser;
   const SolverOptions &s = S->opt;
   const PetscInt n = map.n;
-  const PetscInt aa_window = std::max<PetscInt>(100, 25 * m_aa);
+  const PetscInt aa_window = s.anderson_window > 0 ? s.anderson_window : std::max<PetscInt>(100, 25 * m_aa);
+  const PetscInt race_len = s.anderson_race > 0 ? s.anderson_race : aa_window;
   Iterate A, B;  // A: the solve's iterate (accelerated when m > 0); B: the plain racer
   for (Iterate *I : {&A, &B}) {
     I->x.assign(n, 0.0);
@@ -333,7 +341,7 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
         phase_start = a_sweeps; phase_best = A.best_err;
         PetscCall(PetscSNPrintf(note, sizeof note, "anderson: accelerated iterate 10 x ahead (%.3e against %.3e): race ended", A.best_err, B.best_err));
         PetscCall(NcpSolverMonitorNote(S, work, note));
-      } else if (work - race_start >= 2 * aa_window) {
+      } else if (work - race_start >= 2 * race_len) {
         // Undecided after aa_window sweeps of each: both iterates make the same slow
         // progress (a stalled solve), and running both doubles the cost of every sweep.
         // The plain iterate, cheaper per sweep, is kept unless the accelerated one is
@@ -411,8 +419,12 @@ PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
   PetscFunctionBeginUser;
   PetscOptionsHeadBegin(PetscOptionsObject, "anderson options (the inner solver: -cd_npc_solver_type and -cd_npc_ options)");
   PetscCall(NscdOptionsInt("-anderson_m", "anderson: the window m of the mixing (last m sweeps)", "NcpSolverSetFromOptions", S->opt.anderson_m, &S->opt.anderson_m, &set));
+  PetscCall(NscdOptionsInt("-anderson_window", "anderson: sweeps in which the best error must halve, else a race with a plain iterate (0: max(100, 25 m))", "NcpSolverSetFromOptions", S->opt.anderson_window, &S->opt.anderson_window, &set));
+  PetscCall(NscdOptionsInt("-anderson_race", "anderson: sweeps of each iterate after which a race without a 10-fold lead is ended (0: the window)", "NcpSolverSetFromOptions", S->opt.anderson_race, &S->opt.anderson_race, &set));
   PetscOptionsHeadEnd();
   PetscCheck(S->opt.anderson_m >= 1 && S->opt.anderson_m <= 100, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_m must be in [1, 100]", S->prefix.c_str());
+  PetscCheck(S->opt.anderson_window >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_window must be >= 0 (0: max(100, 25 m))", S->prefix.c_str());
+  PetscCheck(S->opt.anderson_race >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_race must be >= 0 (0: the window)", S->prefix.c_str());
   PetscFunctionReturn(0);
 }
 
@@ -445,6 +457,8 @@ PetscErrorCode setfromoptions_after(NcpSolver S)
   flat.divergence_factor = o.divergence_factor;
   flat.monitor = o.monitor;
   flat.anderson_m = o.anderson_m;
+  flat.anderson_window = o.anderson_window;
+  flat.anderson_race = o.anderson_race;
   o = flat;
   PetscFunctionReturn(0);
 }
@@ -520,8 +534,9 @@ PetscErrorCode view(NcpSolver S, PetscViewer v)
   NcpSolver npc;
   PetscFunctionBeginUser;
   PetscCall(get_npc(S, &npc));
-  PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", race window %" PetscInt_FMT " sweeps; inner solver:\n", S->opt.anderson_m,
-                                   std::max<PetscInt>(100, 25 * S->opt.anderson_m)));
+  const PetscInt aa_window = S->opt.anderson_window > 0 ? S->opt.anderson_window : std::max<PetscInt>(100, 25 * S->opt.anderson_m);
+  PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", stagnation window %" PetscInt_FMT " sweeps, race %" PetscInt_FMT " sweeps of each; inner solver:\n", S->opt.anderson_m,
+                                   aa_window, S->opt.anderson_race > 0 ? S->opt.anderson_race : aa_window));
   PetscCall(PetscViewerASCIIPushTab(v));
   PetscCall(NcpSolverView(npc, v));
   PetscCall(PetscViewerASCIIPopTab(v));
