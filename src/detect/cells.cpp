@@ -116,27 +116,66 @@ struct OwnSink {
   }
 };
 
-// Wall contacts of the particles [0, n).
-void detect_walls(const Scene &s, double range, ContactList &L, PetscInt n)
+// Wall contacts of the particles [0, n), in (particle, wall) order. Two passes: wall by
+// wall over the particles (no branch on the wall's axis in the loop, so it vectorises),
+// marking bit w of hit[k] when particle k is within range of wall w; then the marked
+// particles in index order, each with its walls in order, the rows computed with the same
+// operations as one loop over (k, w) would (bitwise the same rows; a NaN gap is marked, as
+// that loop's !(gap >= range) test passes it). More than 8 walls: the single loop.
+void detect_walls(const Scene &s, double range, ContactList &L, PetscInt n, DetectWorkspace *ws = nullptr)
 {
   const Particles &p = s.p;
+  const size_t nw = s.walls.size();
+  if (nw == 0 || n <= 0) return;
+  auto push = [&](PetscInt k, size_t wi, double gap) {
+    const Wall &wl = s.walls[wi];
+    ContactRow row{};
+    row.i = (std::int32_t)k;
+    row.j = (std::int32_t)wi;
+    // Normal from the particle into the wall.
+    row.nx = wl.axis == 0 ? -wl.side : 0.0;
+    row.ny = wl.axis == 1 ? -wl.side : 0.0;
+    L.row.push_back(row);
+    L.gap.push_back(gap);
+    L.key.push_back(wall_contact_key(p.gid[k], (int)wi));
+  };
+  if (nw > 8) {
+    for (PetscInt k = 0; k < n; ++k)
+      for (size_t wi = 0; wi < nw; ++wi) {
+        const Wall &wl = s.walls[wi];
+        const double c = wl.axis == 1 ? p.y[k] : p.x[k];
+        const double along = wl.axis == 1 ? p.x[k] : p.y[k];
+        if (along < wl.lo || along > wl.hi) continue;
+        const double gap = wl.side * (c - wl.pos) - p.r[k];
+        if (gap >= range) continue;
+        push(k, wi, gap);
+      }
+    return;
+  }
+  std::vector<unsigned char> local;
+  std::vector<unsigned char> &hit = ws ? ws->wall_hit : local;
+  hit.assign(n, 0);
+  unsigned char *h = hit.data();
+  const double *r = p.r.data();
+  for (size_t wi = 0; wi < nw; ++wi) {
+    const Wall &wl = s.walls[wi];
+    const double *c = wl.axis == 1 ? p.y.data() : p.x.data();
+    const double *al = wl.axis == 1 ? p.x.data() : p.y.data();
+    const double side = wl.side, pos = wl.pos, lo = wl.lo, hi = wl.hi;
+    const unsigned char bit = (unsigned char)(1u << wi);
+    for (PetscInt k = 0; k < n; ++k) {
+      const double gap = side * (c[k] - pos) - r[k];
+      const bool near = !(al[k] < lo || al[k] > hi) && !(gap >= range);
+      h[k] |= near ? bit : (unsigned char)0;
+    }
+  }
   for (PetscInt k = 0; k < n; ++k) {
-    for (size_t wi = 0; wi < s.walls.size(); ++wi) {
+    if (!h[k]) continue;
+    for (size_t wi = 0; wi < nw; ++wi) {
+      if (!(h[k] & (1u << wi))) continue;
       const Wall &wl = s.walls[wi];
       const double c = wl.axis == 1 ? p.y[k] : p.x[k];
-      const double along = wl.axis == 1 ? p.x[k] : p.y[k];
-      if (along < wl.lo || along > wl.hi) continue;
-      const double gap = wl.side * (c - wl.pos) - p.r[k];
-      if (gap >= range) continue;
-      ContactRow row{};
-      row.i = (std::int32_t)k;
-      row.j = (std::int32_t)wi;
-      // Normal from the particle into the wall.
-      row.nx = wl.axis == 0 ? -wl.side : 0.0;
-      row.ny = wl.axis == 1 ? -wl.side : 0.0;
-      L.row.push_back(row);
-      L.gap.push_back(gap);
-      L.key.push_back(wall_contact_key(p.gid[k], (int)wi));
+      push(k, wi, wl.side * (c - wl.pos) - p.r[k]);
     }
   }
 }
@@ -493,12 +532,30 @@ bool candidates_usable(const Scene &s, CandidateList &cl, double range, double r
     }
     cl.remaps++;
   }
-  double D = 0;
-  for (PetscInt k = 0; k < n; ++k) {
-    const double dx = s.box.dx(p.x[k], cl.x[k]), dy = p.y[k] - cl.y[k];
-    const double d = std::sqrt(dx * dx + dy * dy) + std::max(0.0, p.r[k] - cl.r[k]);
-    D = std::max(D, d);
+  // D = max_k |x_k - x_k,b| + max(0, r_k - r_k,b). With no radius grown since the build
+  // (the usual case) it is sqrt(max_k d_k^2), the same number (sqrt is monotone and
+  // correctly rounded), without a sqrt per particle and with a branch-free loop; else the
+  // sum per particle.
+  double D = 0, d2max = 0, grow = 0;
+  {
+    const double *x = p.x.data(), *y = p.y.data(), *r = p.r.data(), *bx = cl.x.data(), *by = cl.y.data(), *br = cl.r.data();
+    const bool per = s.box.periodic_x;
+    const double L = s.box.Lx(), hL = 0.5 * L;
+    for (PetscInt k = 0; k < n; ++k) {
+      double dx = x[k] - bx[k];
+      if (per) dx = dx > hL ? dx - L : (dx < -hL ? dx + L : dx);  // Box::dx
+      const double dy = y[k] - by[k];
+      d2max = std::max(d2max, dx * dx + dy * dy);
+      grow = std::max(grow, r[k] - br[k]);
+    }
   }
+  if (!(grow > 0)) D = std::sqrt(d2max);
+  else
+    for (PetscInt k = 0; k < n; ++k) {
+      const double dx = s.box.dx(p.x[k], cl.x[k]), dy = p.y[k] - cl.y[k];
+      const double d = std::sqrt(dx * dx + dy * dy) + std::max(0.0, p.r[k] - cl.r[k]);
+      D = std::max(D, d);
+    }
   cl.max_disp = D;
   // The list holds the pairs with gap_b < range_b + skin (up to rounding: the margin).
   const double margin = 1e-9 * std::max(1.0, rmax);
@@ -602,7 +659,7 @@ PetscErrorCode detect_contacts(const Scene &s, Contacts &c, const DetectOptions 
   PetscFunctionBeginUser;
   AllSink sink{c.pp};
   PetscCall(detect_pairs(s, c, o, range, st, sink, ws, cl));
-  detect_walls(s, range, c.pw, s.p.size());
+  detect_walls(s, range, c.pw, s.p.size(), ws);
   c.pp.n_owned = c.pp.size();
   c.pw.n_owned = c.pw.size();
   PetscFunctionReturn(0);
@@ -624,7 +681,7 @@ PetscErrorCode detect_contacts_owned(const Scene &s, Contacts &c, const DetectOp
   pp.key.insert(pp.key.end(), f.key.begin(), f.key.end());
   pp.gap.insert(pp.gap.end(), f.gap.begin(), f.gap.end());
   // A ghost's wall contacts belong to its owner.
-  detect_walls(s, range, c.pw, own.n_native);
+  detect_walls(s, range, c.pw, own.n_native, ws);
   c.pw.n_owned = c.pw.size();
   PetscFunctionReturn(0);
 }

@@ -82,6 +82,7 @@ extern const MemoryField kMemoryFields[kMemoryFieldCount];
 // step cost page faults). A Simulation owns one; a null workspace means a temporary one.
 struct DetectWorkspace {
   std::vector<PetscInt> start, idx, cellof, fill;
+  std::vector<unsigned char> wall_hit;  // detect_walls: bit w of particle k when k is near wall w
 };
 
 // The pair candidates of a Verlet list (issue 13, part 3; Verlet 1967, the "skin" of MD
