@@ -185,13 +185,18 @@ struct Iterate {
 
 } // namespace
 
+namespace {
+// The stagnation window and the race length (-cd_anderson_window, -cd_anderson_race).
+PetscInt stagnation_window(const SolverOptions &s, PetscInt m) { return s.anderson_window > 0 ? s.anderson_window : std::max<PetscInt>(100, 25 * m); }
+PetscInt race_length(const SolverOptions &s, PetscInt m) { return s.anderson_race > 0 ? s.anderson_race : stagnation_window(s, m); }
+} // namespace
+
 PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, NcpFixedPointStats *st)
 {
   PetscFunctionBeginUser;
   const SolverOptions &s = S->opt;
   const PetscInt n = map.n;
-  const PetscInt aa_window = s.anderson_window > 0 ? s.anderson_window : std::max<PetscInt>(100, 25 * m_aa);
-  const PetscInt race_len = s.anderson_race > 0 ? s.anderson_race : aa_window;
+  const PetscInt aa_window = stagnation_window(s, m_aa), race_len = race_length(s, m_aa);
   Iterate A, B;  // A: the solve's iterate (accelerated when m > 0); B: the plain racer
   for (Iterate *I : {&A, &B}) {
     I->x.assign(n, 0.0);
@@ -534,9 +539,8 @@ PetscErrorCode view(NcpSolver S, PetscViewer v)
   NcpSolver npc;
   PetscFunctionBeginUser;
   PetscCall(get_npc(S, &npc));
-  const PetscInt aa_window = S->opt.anderson_window > 0 ? S->opt.anderson_window : std::max<PetscInt>(100, 25 * S->opt.anderson_m);
   PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", stagnation window %" PetscInt_FMT " sweeps, race %" PetscInt_FMT " sweeps of each; inner solver:\n", S->opt.anderson_m,
-                                   aa_window, S->opt.anderson_race > 0 ? S->opt.anderson_race : aa_window));
+                                   stagnation_window(S->opt, S->opt.anderson_m), race_length(S->opt, S->opt.anderson_m)));
   PetscCall(PetscViewerASCIIPushTab(v));
   PetscCall(NcpSolverView(npc, v));
   PetscCall(PetscViewerASCIIPopTab(v));
