@@ -118,43 +118,20 @@ struct OwnSink {
 
 // Wall contacts of the particles [0, n), in (particle, wall) order. Two passes: wall by
 // wall over the particles (no branch on the wall's axis in the loop, so it vectorises),
-// marking bit w of hit[k] when particle k is within range of wall w; then the marked
-// particles in index order, each with its walls in order, the rows computed with the same
-// operations as one loop over (k, w) would (bitwise the same rows; a NaN gap is marked, as
-// that loop's !(gap >= range) test passes it). More than 8 walls: the single loop.
+// marking bit w % 8 of byte hit[k nb + w / 8] when particle k is within range of wall w
+// (nb bytes per particle: one for up to 8 walls); then the marked particles in index
+// order, each with its walls in order, the rows computed with the same operations as one
+// loop over (k, w) would (bitwise the same rows; a NaN gap is marked, as that loop's
+// !(gap >= range) test passes it).
 void detect_walls(const Scene &s, double range, ContactList &L, PetscInt n, DetectWorkspace *ws = nullptr)
 {
   const Particles &p = s.p;
   const size_t nw = s.walls.size();
   if (nw == 0 || n <= 0) return;
-  auto push = [&](PetscInt k, size_t wi, double gap) {
-    const Wall &wl = s.walls[wi];
-    ContactRow row{};
-    row.i = (std::int32_t)k;
-    row.j = (std::int32_t)wi;
-    // Normal from the particle into the wall.
-    row.nx = wl.axis == 0 ? -wl.side : 0.0;
-    row.ny = wl.axis == 1 ? -wl.side : 0.0;
-    L.row.push_back(row);
-    L.gap.push_back(gap);
-    L.key.push_back(wall_contact_key(p.gid[k], (int)wi));
-  };
-  if (nw > 8) {
-    for (PetscInt k = 0; k < n; ++k)
-      for (size_t wi = 0; wi < nw; ++wi) {
-        const Wall &wl = s.walls[wi];
-        const double c = wl.axis == 1 ? p.y[k] : p.x[k];
-        const double along = wl.axis == 1 ? p.x[k] : p.y[k];
-        if (along < wl.lo || along > wl.hi) continue;
-        const double gap = wl.side * (c - wl.pos) - p.r[k];
-        if (gap >= range) continue;
-        push(k, wi, gap);
-      }
-    return;
-  }
+  const size_t nb = (nw + 7) / 8;
   std::vector<unsigned char> local;
   std::vector<unsigned char> &hit = ws ? ws->wall_hit : local;
-  hit.assign(n, 0);
+  hit.assign((size_t)n * nb, 0);
   unsigned char *h = hit.data();
   const double *r = p.r.data();
   for (size_t wi = 0; wi < nw; ++wi) {
@@ -162,22 +139,32 @@ void detect_walls(const Scene &s, double range, ContactList &L, PetscInt n, Dete
     const double *c = wl.axis == 1 ? p.y.data() : p.x.data();
     const double *al = wl.axis == 1 ? p.x.data() : p.y.data();
     const double side = wl.side, pos = wl.pos, lo = wl.lo, hi = wl.hi;
-    const unsigned char bit = (unsigned char)(1u << wi);
+    const unsigned char bit = (unsigned char)(1u << (wi % 8));
+    unsigned char *hb = h + wi / 8;
     for (PetscInt k = 0; k < n; ++k) {
       const double gap = side * (c[k] - pos) - r[k];
       const bool near = !(al[k] < lo || al[k] > hi) && !(gap >= range);
-      h[k] |= near ? bit : (unsigned char)0;
+      hb[(size_t)k * nb] |= near ? bit : (unsigned char)0;
     }
   }
-  for (PetscInt k = 0; k < n; ++k) {
-    if (!h[k]) continue;
-    for (size_t wi = 0; wi < nw; ++wi) {
-      if (!(h[k] & (1u << wi))) continue;
-      const Wall &wl = s.walls[wi];
-      const double c = wl.axis == 1 ? p.y[k] : p.x[k];
-      push(k, wi, wl.side * (c - wl.pos) - p.r[k]);
+  for (PetscInt k = 0; k < n; ++k)
+    for (size_t b = 0; b < nb; ++b) {
+      const unsigned char m = h[(size_t)k * nb + b];
+      for (size_t wi = 8 * b; m && wi < std::min(nw, 8 * b + 8); ++wi) {
+        if (!(m & (1u << (wi % 8)))) continue;
+        const Wall &wl = s.walls[wi];
+        const double c = wl.axis == 1 ? p.y[k] : p.x[k];
+        ContactRow row{};
+        row.i = (std::int32_t)k;
+        row.j = (std::int32_t)wi;
+        // Normal from the particle into the wall.
+        row.nx = wl.axis == 0 ? -wl.side : 0.0;
+        row.ny = wl.axis == 1 ? -wl.side : 0.0;
+        L.row.push_back(row);
+        L.gap.push_back(wl.side * (c - wl.pos) - p.r[k]);
+        L.key.push_back(wall_contact_key(p.gid[k], (int)wi));
+      }
     }
-  }
 }
 
 // The cells of the box (with the particles outside it), and the window [i0, i0 + ncx) x
@@ -539,12 +526,8 @@ bool candidates_usable(const Scene &s, CandidateList &cl, double range, double r
   double D = 0, d2max = 0, grow = 0;
   {
     const double *x = p.x.data(), *y = p.y.data(), *r = p.r.data(), *bx = cl.x.data(), *by = cl.y.data(), *br = cl.r.data();
-    const bool per = s.box.periodic_x;
-    const double L = s.box.Lx(), hL = 0.5 * L;
     for (PetscInt k = 0; k < n; ++k) {
-      double dx = x[k] - bx[k];
-      if (per) dx = dx > hL ? dx - L : (dx < -hL ? dx + L : dx);  // Box::dx
-      const double dy = y[k] - by[k];
+      const double dx = s.box.dx(x[k], bx[k]), dy = y[k] - by[k];
       d2max = std::max(d2max, dx * dx + dy * dy);
       grow = std::max(grow, r[k] - br[k]);
     }
