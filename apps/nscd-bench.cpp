@@ -46,6 +46,7 @@ static PetscErrorCode Run()
   sp.name = "packing";
   sp.n = 2000;
   sp.dt = 0.02;
+  sp.packing_prep = "compress";  // the base packing of the published figures (auto would grow it from 1000 disks on)
   PetscCall(SceneParamsFromCommandLine(&sp));
   PetscInt sizes[16] = {1000, 10000, 100000, 1000000}, nsizes = 16, sweeps = 20, nsteps = 1;
   char orders_s[256] = "fixed,blocked,random", csv[PETSC_MAX_PATH_LEN] = "";

@@ -126,6 +126,34 @@ TEST(PackingGrow, PresetIsACdEquilibrium)
   std::remove((base + ".xdmf").c_str());
 }
 
+// auto grows from kGrowAutoDisks = 1000 disks on (session 9; 4096 before), where the
+// compression no longer comes to rest within its 5000-step cap (1000 disks: capped at 5000
+// steps, 6.7 s; grow 1.1 s, docs/performance.md): the default 1000-disk packing is grown,
+// at rest (not capped) and as dense as the preset's.
+TEST(PackingGrow, AutoGrowsFrom1000Disks)
+{
+  SceneParams sp;
+  sp.name = "packing";
+  sp.n = 999;
+  EXPECT_STREQ(PackingPrepResolved(sp), "compress");
+  sp.n = 1000;
+  EXPECT_STREQ(PackingPrepResolved(sp), "grow");
+  sp.packing_prep = "compress";
+  EXPECT_STREQ(PackingPrepResolved(sp), "compress");
+  sp.packing_prep = "auto";
+  sp.prep_quiet = PETSC_TRUE;
+  Scene s;
+  ASSERT_EQ(SceneBuild(sp, &s), 0);
+  ASSERT_EQ(s.p.size(), 1000);
+  EXPECT_FALSE(s.prep_capped);
+  ASSERT_EQ(s.walls.size(), 2u);
+  double area = 0;
+  for (PetscInt k = 0; k < s.p.size(); ++k) area += M_PI * s.p.r[k] * s.p.r[k];
+  const double phi = area / (s.box.Lx() * (s.walls[1].pos - s.walls[0].pos));
+  EXPECT_GT(phi, 0.82) << "solid fraction";
+  EXPECT_LT(phi, 0.86) << "solid fraction";
+}
+
 TEST(PackingGrow, BadParametersAreRejected)
 {
   SceneParams sp;

@@ -22,7 +22,7 @@ exp gas800 -cd_scene gas -cd_n 800 -cd_steps 30
 exp lattice400 -cd_scene lattice -cd_n 400 -cd_steps 3
 exp packing100 -cd_scene packing -cd_n 100 -cd_dt 0.02 -cd_steps 1 -cd_convergence natural -cd_tol 1e-6 -cd_max_sweeps 400000
 exp packing400 -cd_scene packing -cd_n 400 -cd_steps 5
-exp packing2000mu10 -cd_scene packing -cd_n 2000 -cd_mu 10 -cd_steps 2
+exp packing2000mu10 -cd_scene packing -cd_n 2000 -cd_packing_prep compress -cd_mu 10 -cd_steps 2
 exp piston300 -cd_scene piston -cd_n 300 -cd_steps 10
 exp shear511 -cd_scene shear -cd_n 511 -cd_steps 300
 exp shear1023 -cd_scene shear -cd_n 1023 -cd_aspect 0.5 -cd_steps 200

@@ -24,7 +24,7 @@ T=$(mktemp -d)
 # The packing is compressed once (its preparation is not what is measured) and loaded by
 # every variant.
 PACK=${PACK:-/tmp/nscd-detect-reuse-pk4000.h5}
-[ -f "$PACK" ] || nice -n 19 "$NEW" -cd_scene packing -cd_n 4000 -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
+[ -f "$PACK" ] || nice -n 19 "$NEW" -cd_scene packing -cd_n 4000 -cd_packing_prep compress -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 # name|steps|scene options (-cd_lb_threshold -1: the same cuts for every variant)
 CONFIGS=(

@@ -85,7 +85,7 @@ for n in lat:
 if not args.quick and "packing" in args.cases:
     # One packing, built and relaxed once on one rank, then loaded by every run.
     base = os.path.join(tempfile.mkdtemp(prefix="nscd_ig_"), "packing")
-    subprocess.run([sim, "-cd_scene", "packing", "-cd_n", "1000", "-cd_steps", "10", "-cd_tol", "1e-5", "-cd_max_sweeps", "20000",
+    subprocess.run([sim, "-cd_scene", "packing", "-cd_n", "1000", "-cd_packing_prep", "compress", "-cd_steps", "10", "-cd_tol", "1e-5", "-cd_max_sweeps", "20000",
                     "-cd_output", base, "-cd_quiet"], capture_output=True, env=env, check=True)
     for part in ("orb", "metis"):
         for seed in [int(v) for v in args.packing_seeds.split(",")]:

@@ -40,7 +40,7 @@ data = os.path.join(root, "tests", "data", "fclib")
 for fn in sorted(os.listdir(data)):
     if fn.endswith(".hdf5"):
         probs.append((fn[:-5], os.path.join(data, fn)))
-for name, args in [("packing1000", ["-cd_scene", "packing", "-cd_n", "1000"]),
+for name, args in [("packing1000", ["-cd_scene", "packing", "-cd_n", "1000", "-cd_packing_prep", "compress"]),
                    ("packing10000", ["-cd_scene", "packing", "-cd_n", "10000"]),
                    ("shear1023", ["-cd_scene", "shear", "-cd_n", "1023", "-cd_aspect", "0.5"])]:
     out = os.path.join(a.work, name + ".hdf5")

@@ -13,8 +13,12 @@
 # SIGSTOP during the runs (resumed at the end; e.g. the rheology study's binary), so that
 # both cores are free. The rounds run the two builds back to back, alternating which goes
 # first. The packing scenes load one packing (4000 disks, compressed once by NEW); the
-# compression itself ("packing_prep": -cd_steps 0) is timed as the process's wall time
-# (every rank compresses the whole scene by itself, so 1 rank only).
+# preparation itself is timed as the process's wall time, 1 rank only: "packing_prep" with
+# each build's default (7058a50: the compression; this build: -cd_packing_prep auto, which
+# grows packings from 1000 disks on since session 9) and "packing_prep_compress" with the
+# compression on both (7058a50 has no -cd_packing_prep and ignores it). The loaded packing
+# is a compressed one (as before session 9). ONLY: a regex of the configurations to run
+# (e.g. ONLY=packing_prep; OUT=... to keep results.csv).
 # Figures from the JSON summary: step = time_total / steps (the step loop, recorders
 # included), updates = contact_updates / steps (row updates made, all ranks), sweeps =
 # sweeps_total / steps, the last solve's error and the steps that did not converge.
@@ -26,13 +30,14 @@ REPS=${REPS:-3}
 NPS=${NPS:-"1 2"}
 OUT=${OUT:-results.csv}
 PAUSE=${PAUSE:-}
+ONLY=${ONLY:-}
 T=$(mktemp -d)
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 resume() { [ -n "$PAUSE" ] && pkill -CONT -f "$PAUSE"; rm -rf "$T"; }
 trap resume EXIT
 [ -n "$PAUSE" ] && pkill -STOP -f "$PAUSE"
 PACK=${PACK:-$T/pk4000.h5}
-[ -f "$PACK" ] || "$NEW" -cd_scene packing -cd_n 4000 -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
+[ -f "$PACK" ] || "$NEW" -cd_scene packing -cd_n 4000 -cd_packing_prep compress -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
 CONFIGS=(
   "gas1e4|100|-cd_scene gas -cd_n 10000"
   "gas1e5|50|-cd_scene gas -cd_n 100000"
@@ -42,13 +47,15 @@ CONFIGS=(
   "lattice1e4|30|-cd_scene lattice -cd_n 10000"
   "chain64|200|-cd_scene chain -cd_n 64"
   "packing_prep|0|-cd_scene packing -cd_n 4000"
+  "packing_prep_compress|0|-cd_scene packing -cd_n 4000 -cd_packing_prep compress"
 )
 echo "round,config,ranks,build,git_rev,steps,step_s,wall_s,sweeps_per_step,updates_per_step,contacts,error_last,not_converged,prep_steps" > "$OUT"
 for r in $(seq 1 "$REPS"); do
   for cfg in "${CONFIGS[@]}"; do
     IFS='|' read -r name steps args <<< "$cfg"
+    [ -n "$ONLY" ] && ! [[ $name =~ $ONLY ]] && continue
     for np in $NPS; do
-      [ "$name" = packing_prep ] && [ "$np" != 1 ] && continue
+      [[ $name == packing_prep* ]] && [ "$np" != 1 ] && continue
       if [ $((r % 2)) = 1 ]; then order="ref new"; else order="new ref"; fi
       for b in $order; do
         bin=$REF; [ $b = new ] && bin=$NEW

@@ -8,7 +8,12 @@ import statistics as st
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-rows = list(csv.DictReader(open(sys.argv[1] if len(sys.argv) > 1 else os.path.join(HERE, "results.csv"))))
+SRC = sys.argv[1] if len(sys.argv) > 1 else os.path.join(HERE, "results.csv")
+rows = list(csv.DictReader(open(SRC)))
+# results.csv -> table.md, skip.png; another CSV (e.g. results_prep.csv) -> its own .md, .png
+STEM = os.path.splitext(os.path.abspath(SRC))[0]
+TABLE, PLOT = ((os.path.join(HERE, "table.md"), os.path.join(HERE, "skip.png")) if os.path.basename(SRC) == "results.csv"
+               else (STEM + ".md", STEM + ".png"))
 keys = []
 for r in rows:
     k = (r["config"], int(r["ranks"]))
@@ -25,7 +30,8 @@ out = ["| scene | ranks | time per step ms, before / after | before / after | co
        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 plot = []
 for cfg, np_ in keys:
-    col = "wall_s" if cfg == "packing_prep" else "step_s"
+    prep = cfg.startswith("packing_prep")
+    col = "wall_s" if prep else "step_s"
     a, b = get(cfg, np_, "ref", col), get(cfg, np_, "new", col)
     common = sorted(set(a) & set(b))
     if not common:
@@ -37,16 +43,16 @@ for cfg, np_ in keys:
     ea, eb = get(cfg, np_, "ref", "error_last"), get(cfg, np_, "new", "error_last")
     na, nb = get(cfg, np_, "ref", "not_converged"), get(cfg, np_, "new", "not_converged")
     r0 = common[0]
-    unit = 1.0 if cfg == "packing_prep" else 1e3
-    name = cfg + (" (whole process, s)" if cfg == "packing_prep" else "")
-    upd = "-" if cfg == "packing_prep" else "%.4g / %.4g" % (ua[r0], ub[r0])
-    sw = "-" if cfg == "packing_prep" else "%.3g / %.3g" % (sa[r0], sb[r0])
+    unit = 1.0 if prep else 1e3
+    name = cfg + (" (whole process, s)" if prep else "")
+    upd = "-" if prep else "%.4g / %.4g" % (ua[r0], ub[r0])
+    sw = "-" if prep else "%.3g / %.3g" % (sa[r0], sb[r0])
     out.append("| %s | %d | %.4g / %.4g | **%.2fx** | %s | %s | %.2g / %.2g | %d / %d | %d |" % (
         name, np_, unit * ta, unit * tb, ratio, upd, sw, ea[r0], eb[r0], na[r0], nb[r0], len(common)))
-    plot.append((cfg, np_, ratio, (ua[r0] / ub[r0]) if cfg != "packing_prep" and ub[r0] > 0 else float("nan")))
+    plot.append((cfg, np_, ratio, (ua[r0] / ub[r0]) if not prep and ub[r0] > 0 else float("nan")))
 txt = "\n".join(out) + "\n"
 print(txt)
-open(os.path.join(HERE, "table.md"), "w").write(txt)
+open(TABLE, "w").write(txt)
 try:
     import matplotlib
     matplotlib.use("Agg")
@@ -63,6 +69,6 @@ try:
     ax.set_ylabel("7058a50 / this build")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(os.path.join(HERE, "skip.png"), dpi=120)
+    fig.savefig(PLOT, dpi=120)
 except ImportError:
     pass

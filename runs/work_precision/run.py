@@ -64,7 +64,9 @@ def build_packing(n, prep_steps):
     if not os.path.exists(base + ".h5"):
         log("building the %d-disk packing (compression + 10 relaxation steps)" % n)
         subprocess.run([sim, "-cd_scene", "packing", "-cd_n", str(n), "-cd_prep_steps", str(prep_steps), "-cd_steps", "10",
-                        "-cd_tol", "1e-5", "-cd_max_sweeps", "20000", "-cd_output", base, "-cd_quiet"],
+                        "-cd_tol", "1e-5", "-cd_max_sweeps", "20000", "-cd_output", base, "-cd_quiet"]
+                       # the preparation of the published rows (auto grows from 1000 disks on since session 9)
+                       + (["-cd_packing_prep", "compress"] if n < 4096 else []),
                        capture_output=True, env=env, check=True)
     return base + ".h5"
 

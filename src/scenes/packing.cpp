@@ -1011,7 +1011,7 @@ PetscErrorCode PackingOptionsFromCommandLine(SceneParams *sp)
   PetscCall(PetscStrncpy(prep, sp->packing_prep.c_str(), sizeof(prep)));
   PetscCall(PetscStrncpy(save, sp->packing_save.c_str(), sizeof(save)));
   PetscOptionsBegin(PETSC_COMM_WORLD, nullptr, "Packing preparation options", "Scene");
-  PetscCall(PetscOptionsString("-cd_packing_prep", "Preparation of the packing scene: compress (the top wall compresses a loose placement until at rest), grow (slab-wise compression with a heavy-ball overlap projection until just jammed, then a quasi-static CD relaxation on the distributed engine to an equilibrium under P; docs/performance.md) or auto (grow from 4096 disks on)", "SceneBuild", prep, prep, sizeof(prep), &set));
+  PetscCall(PetscOptionsString("-cd_packing_prep", "Preparation of the packing scene: compress (the top wall compresses a loose placement until at rest), grow (slab-wise compression with a heavy-ball overlap projection until just jammed, then a quasi-static CD relaxation on the distributed engine to an equilibrium under P; docs/performance.md) or auto (grow from 1000 disks on: compress does not come to rest within its 5000-step cap from there)", "SceneBuild", prep, prep, sizeof(prep), &set));
   PetscCall(NscdOptionsReal("-cd_lx", "Width Lx of packings (0: from -cd_aspect)", "SceneBuild", sp->lx, &sp->lx, &set));
   PetscCall(NscdOptionsReal("-cd_grow_overlap", "grow: largest overlap (diameters) while compressing", "SceneBuild", sp->grow_overlap, &sp->grow_overlap, &set));
   PetscCall(NscdOptionsReal("-cd_grow_final_overlap", "grow: largest overlap the geometry leaves to the CD relaxation", "SceneBuild", sp->grow_final_overlap, &sp->grow_final_overlap, &set));
