@@ -47,6 +47,22 @@ r0=$(races) && r1=$(races -cd_anderson_window 50) && [ "$r0" = 0 ] && [ "$r1" -g
   || { echo "FAIL: -cd_anderson_window: races $r0 / $r1"; fail=1; }
 if out=$("$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_anderson_window -3 2>&1); then echo "FAIL: -cd_anderson_window -3 accepted"; fail=1
 else echo "$out" | grep -q -- "-cd_anderson_window must be >= 0" && echo "ok: -cd_anderson_window -3 rejected" || { echo "FAIL: message: $out"; fail=1; }; fi
+# -cd_anderson_plain_start: a solve the plain sweeps finish within it is exactly plain nlgs
+# (00071: the same sweeps and the same error to the last digit, where anderson alone takes 18),
+# and past it the acceleration still starts (the boxes stack converges, which plain sweeps
+# do not in 20 000); a negative value is rejected.
+sw() { "$S" "$D/$1" -cd_tol "$2" -cd_max_sweeps 20000 "${@:3}" 2>&1 | tail -1 |
+  /usr/bin/python3 -c 'import json, sys; d = json.loads(sys.stdin.read()); print(d["status"], d["sweeps"], repr(d["error"]))'; }
+p_nlgs=$(sw fc2d-siconos-problem00071.hdf5 1e-8 -cd_solver_type nlgs)
+p_ps=$(sw fc2d-siconos-problem00071.hdf5 1e-8 -cd_solver_type anderson -cd_anderson_plain_start 500)
+p_aa=$(sw fc2d-siconos-problem00071.hdf5 1e-8 -cd_solver_type anderson)
+b_ps=$(sw fc3d-fclib-boxes-stack-48.hdf5 1e-6 -cd_solver_type anderson -cd_anderson_plain_start 500)
+b_nlgs=$(sw fc3d-fclib-boxes-stack-48.hdf5 1e-6 -cd_solver_type nlgs)
+if [ "$p_ps" = "$p_nlgs" ] && [ "$p_aa" != "$p_nlgs" ] && [ "${b_ps%% *}" = converged ] && [ "${b_nlgs%% *}" != converged ]; then
+  echo "ok: -cd_anderson_plain_start 500: 00071 $p_ps (= nlgs; anderson $p_aa), boxes stack $b_ps (nlgs $b_nlgs)"
+else echo "FAIL: -cd_anderson_plain_start: 00071 $p_ps / nlgs $p_nlgs / anderson $p_aa; boxes stack $b_ps / nlgs $b_nlgs"; fail=1; fi
+if out=$("$S" "$D/fc2d-siconos-problem00071.hdf5" -cd_anderson_plain_start -1 2>&1); then echo "FAIL: -cd_anderson_plain_start -1 accepted"; fail=1
+else echo "$out" | grep -q -- "-cd_anderson_plain_start must be >= 0" && echo "ok: -cd_anderson_plain_start -1 rejected" || { echo "FAIL: message: $out"; fail=1; }; fi
 # newton to 1e-10 on every file (1 and 3 ranks), its KSP options accepted under -cd_options_strict.
 for np in 1 3; do
   for f in fc2d-siconos-problem00031.hdf5 fc2d-siconos-problem00071.hdf5 fc3d-fclib-boxes-stack-48.hdf5 fc3d-lmgc90-periobox-60.hdf5; do

@@ -137,6 +137,7 @@ struct SolverOptions {
   PetscInt anderson_m = 20;
   PetscInt anderson_window = 0;  // sweeps in which the best error must halve (0: max(100, 25 m))
   PetscInt anderson_race = 0;    // sweeps of each iterate that end an undecided race (0: the window)
+  PetscInt anderson_plain_start = 0;  // plain sweeps of the inner type before the acceleration starts (0: none)
   // newton: Armijo halvings before the fallback, nlgs sweeps of a fallback (0: none), the
   // KSP's relative tolerance min(forcing, error) (0: the KSP's own -cd_newton_ksp_rtol).
   PetscInt newton_ls_max = 20;

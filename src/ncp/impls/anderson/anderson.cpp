@@ -29,6 +29,15 @@
 // before their slow rate shows (boxes stack, jacobi, 3 ranks: x 0.73 in 500 plain
 // sweeps against x 0.82 in the stagnant accelerated window, and hundreds of times
 // slower than the accelerated iterate afterwards).
+// -cd_anderson_plain_start N (session 9; default 0): the first N sweeps are the plain inner
+// type's, with its spaced checks, so a solve those finish is exactly the plain one; then the
+// accelerated iterate starts from the plain one (no race before its first window). Over the
+// 50 solves of runs/acceleration (every file, 1 and 2 ranks, to 1e-8) N = 500 puts the worst
+// time against plain nlgs at 1.34x (default: 2.40x, the chaotic packing100 solve), the
+// median at 1.05x (1.07x), but keeps less of the gain where Anderson wins (periobox 0.61x
+// plain against 0.19x), and with a short window it lets a plain iterate win the first race
+// on the hyperstatic boxes stack and stall (window 50: from N = 200 on; anderson(jacobi) on
+// 4 ranks: N = 500), so it is not the default.
 // Why these lengths (session 8, runs/acceleration, docs/results.md): shorter ones cut the
 // fixed cost of a stalled 2D solve (two windows and a race, ~1500 accelerated sweeps, each
 // several plain ones, before the plain iterate goes on alone: 1.1-1.7x plain nlgs's time
@@ -189,6 +198,8 @@ namespace {
 // The stagnation window and the race length (-cd_anderson_window, -cd_anderson_race).
 PetscInt stagnation_window(const SolverOptions &s, PetscInt m) { return s.anderson_window > 0 ? s.anderson_window : std::max<PetscInt>(100, 25 * m); }
 PetscInt race_length(const SolverOptions &s, PetscInt m) { return s.anderson_race > 0 ? s.anderson_race : stagnation_window(s, m); }
+// -cd_anderson_plain_start: plain sweeps before the acceleration (0: none).
+PetscInt plain_start_sweeps(const SolverOptions &s, PetscInt) { return std::max<PetscInt>(s.anderson_plain_start, 0); }
 } // namespace
 
 PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, NcpFixedPointStats *st)
@@ -205,7 +216,12 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   }
   A.alive = true;
   A.accelerate = m_aa > 0;
-  if (A.accelerate) {
+  // -cd_anderson_plain_start: the first sweeps plain (with the plain loop's spaced checks);
+  // a solve the plain sweeps finish within them costs exactly plain nlgs's.
+  const PetscInt plain_start = A.accelerate ? plain_start_sweeps(s, m_aa) : 0;
+  bool delayed = plain_start > 0;
+  if (delayed) A.accelerate = false;
+  if (m_aa > 0) {
     A.aa.setup(map.comm, m_aa, n);
     A.xk.assign(n, 0.0);
     A.g.assign(n, 0.0);
@@ -309,6 +325,12 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   double prev_err = 0;
   Iterate *spaced_for = nullptr;
   for (;;) {
+    if (delayed && work >= plain_start) {  // the acceleration starts from the plain iterate
+      delayed = false;
+      A.accelerate = true;
+      phase_start = a_sweeps;
+      phase_best = A.best_err;
+    }
     Iterate *solo = s.check_interval <= 1 ? nullptr : (A.alive && !A.accelerate) ? &A : (!A.alive && B.alive) ? &B : nullptr;
     if (solo != spaced_for) {  // a new plain iterate alone: its first check now
       spaced_for = solo;
@@ -425,9 +447,11 @@ PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
   PetscOptionsHeadBegin(PetscOptionsObject, "anderson options (the inner solver: -cd_npc_solver_type and -cd_npc_ options)");
   PetscCall(NscdOptionsInt("-anderson_m", "anderson: the window m of the mixing (last m sweeps)", "NcpSolverSetFromOptions", S->opt.anderson_m, &S->opt.anderson_m, &set));
   PetscCall(NscdOptionsInt("-anderson_window", "anderson: sweeps in which the best error must halve, else a race with a plain iterate (0: max(100, 25 m))", "NcpSolverSetFromOptions", S->opt.anderson_window, &S->opt.anderson_window, &set));
+  PetscCall(NscdOptionsInt("-anderson_plain_start", "anderson: plain sweeps of the inner type before the acceleration starts (a solve they finish is exactly the plain one: 500 bounds the loss on the 2D packings of runs/acceleration at 1.34x plain instead of 2.4x, and gives up part of the gain on 3D; 0: accelerated from the first sweep)", "NcpSolverSetFromOptions", S->opt.anderson_plain_start, &S->opt.anderson_plain_start, &set));
   PetscCall(NscdOptionsInt("-anderson_race", "anderson: sweeps of each iterate after which a race without a 10-fold lead is ended (0: the window)", "NcpSolverSetFromOptions", S->opt.anderson_race, &S->opt.anderson_race, &set));
   PetscOptionsHeadEnd();
   PetscCheck(S->opt.anderson_m >= 1 && S->opt.anderson_m <= 100, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_m must be in [1, 100]", S->prefix.c_str());
+  PetscCheck(S->opt.anderson_plain_start >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_plain_start must be >= 0", S->prefix.c_str());
   PetscCheck(S->opt.anderson_window >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_window must be >= 0 (0: max(100, 25 m))", S->prefix.c_str());
   PetscCheck(S->opt.anderson_race >= 0, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_race must be >= 0 (0: the window)", S->prefix.c_str());
   PetscFunctionReturn(0);
@@ -464,6 +488,7 @@ PetscErrorCode setfromoptions_after(NcpSolver S)
   flat.anderson_m = o.anderson_m;
   flat.anderson_window = o.anderson_window;
   flat.anderson_race = o.anderson_race;
+  flat.anderson_plain_start = o.anderson_plain_start;
   o = flat;
   PetscFunctionReturn(0);
 }
@@ -539,8 +564,8 @@ PetscErrorCode view(NcpSolver S, PetscViewer v)
   NcpSolver npc;
   PetscFunctionBeginUser;
   PetscCall(get_npc(S, &npc));
-  PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", stagnation window %" PetscInt_FMT " sweeps, race %" PetscInt_FMT " sweeps of each; inner solver:\n", S->opt.anderson_m,
-                                   stagnation_window(S->opt, S->opt.anderson_m), race_length(S->opt, S->opt.anderson_m)));
+  PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", %" PetscInt_FMT " plain sweeps first, stagnation window %" PetscInt_FMT " sweeps, race %" PetscInt_FMT " sweeps of each; inner solver:\n", S->opt.anderson_m,
+                                   plain_start_sweeps(S->opt, S->opt.anderson_m), stagnation_window(S->opt, S->opt.anderson_m), race_length(S->opt, S->opt.anderson_m)));
   PetscCall(PetscViewerASCIIPushTab(v));
   PetscCall(NcpSolverView(npc, v));
   PetscCall(PetscViewerASCIIPopTab(v));
