@@ -128,7 +128,7 @@ TEST(PackingGrow, PresetIsACdEquilibrium)
 
 // auto grows from kGrowAutoDisks = 1000 disks on (session 9; 4096 before), where the
 // compression no longer comes to rest within its 5000-step cap (1000 disks: capped at 5000
-// steps, 6.7 s; grow 1.1 s, docs/performance.md): the default 1000-disk packing is grown,
+// steps, 6.5 s; grow 0.9 s, docs/performance.md): the default 1000-disk packing is grown,
 // at rest (not capped) and as dense as the preset's.
 TEST(PackingGrow, AutoGrowsFrom1000Disks)
 {

@@ -37,7 +37,7 @@ resume() { [ -n "$PAUSE" ] && pkill -CONT -f "$PAUSE"; rm -rf "$T"; }
 trap resume EXIT
 [ -n "$PAUSE" ] && pkill -STOP -f "$PAUSE"
 PACK=${PACK:-$T/pk4000.h5}
-[ -f "$PACK" ] || "$NEW" -cd_scene packing -cd_n 4000 -cd_packing_prep compress -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
+[ -f "$PACK" ] || { [ -n "$ONLY" ] && ! [[ packing4000 =~ $ONLY ]]; } || "$NEW" -cd_scene packing -cd_n 4000 -cd_packing_prep compress -cd_steps 0 -cd_quiet -cd_output "${PACK%.h5}" > /dev/null
 CONFIGS=(
   "gas1e4|100|-cd_scene gas -cd_n 10000"
   "gas1e5|50|-cd_scene gas -cd_n 100000"

@@ -66,7 +66,7 @@ namespace nscd {
 // The preparation in effect for sp ("compress" or "grow"; "auto": grow from
 // kGrowAutoDisks disks on). From ~1000 disks the compression does not come to rest within
 // its default cap of 5000 steps (-cd_prep_steps), while grow reaches its equilibrium under
-// P 3-6 times faster (docs/performance.md, "Preparing dense packings": compress or grow).
+// P 3.6-7 times faster (docs/performance.md, "Preparing dense packings": compress or grow).
 // Below it, compress stays: the prepared packings the tests are pinned to are smaller.
 constexpr PetscInt kGrowAutoDisks = 1000;
 const char *PackingPrepResolved(const SceneParams &sp);

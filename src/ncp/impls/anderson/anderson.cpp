@@ -198,8 +198,6 @@ namespace {
 // The stagnation window and the race length (-cd_anderson_window, -cd_anderson_race).
 PetscInt stagnation_window(const SolverOptions &s, PetscInt m) { return s.anderson_window > 0 ? s.anderson_window : std::max<PetscInt>(100, 25 * m); }
 PetscInt race_length(const SolverOptions &s, PetscInt m) { return s.anderson_race > 0 ? s.anderson_race : stagnation_window(s, m); }
-// -cd_anderson_plain_start: plain sweeps before the acceleration (0: none).
-PetscInt plain_start_sweeps(const SolverOptions &s, PetscInt) { return std::max<PetscInt>(s.anderson_plain_start, 0); }
 } // namespace
 
 PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, NcpFixedPointStats *st)
@@ -218,7 +216,7 @@ PetscErrorCode NcpFixedPointSolve(NcpSolver S, NcpSweepMap &map, PetscInt m_aa, 
   A.accelerate = m_aa > 0;
   // -cd_anderson_plain_start: the first sweeps plain (with the plain loop's spaced checks);
   // a solve the plain sweeps finish within them costs exactly plain nlgs's.
-  const PetscInt plain_start = A.accelerate ? plain_start_sweeps(s, m_aa) : 0;
+  const PetscInt plain_start = A.accelerate ? s.anderson_plain_start : 0;
   bool delayed = plain_start > 0;
   if (delayed) A.accelerate = false;
   if (m_aa > 0) {
@@ -447,7 +445,7 @@ PetscErrorCode setfromoptions(NcpSolver S, PetscOptionItems *PetscOptionsObject)
   PetscOptionsHeadBegin(PetscOptionsObject, "anderson options (the inner solver: -cd_npc_solver_type and -cd_npc_ options)");
   PetscCall(NscdOptionsInt("-anderson_m", "anderson: the window m of the mixing (last m sweeps)", "NcpSolverSetFromOptions", S->opt.anderson_m, &S->opt.anderson_m, &set));
   PetscCall(NscdOptionsInt("-anderson_window", "anderson: sweeps in which the best error must halve, else a race with a plain iterate (0: max(100, 25 m))", "NcpSolverSetFromOptions", S->opt.anderson_window, &S->opt.anderson_window, &set));
-  PetscCall(NscdOptionsInt("-anderson_plain_start", "anderson: plain sweeps of the inner type before the acceleration starts (a solve they finish is exactly the plain one: 500 bounds the loss on the 2D packings of runs/acceleration at 1.34x plain instead of 2.4x, and gives up part of the gain on 3D; 0: accelerated from the first sweep)", "NcpSolverSetFromOptions", S->opt.anderson_plain_start, &S->opt.anderson_plain_start, &set));
+  PetscCall(NscdOptionsInt("-anderson_plain_start", "anderson: plain sweeps of the inner type before the acceleration starts (a solve they finish is exactly the plain one; docs/results.md; 0: accelerated from the first sweep)", "NcpSolverSetFromOptions", S->opt.anderson_plain_start, &S->opt.anderson_plain_start, &set));
   PetscCall(NscdOptionsInt("-anderson_race", "anderson: sweeps of each iterate after which a race without a 10-fold lead is ended (0: the window)", "NcpSolverSetFromOptions", S->opt.anderson_race, &S->opt.anderson_race, &set));
   PetscOptionsHeadEnd();
   PetscCheck(S->opt.anderson_m >= 1 && S->opt.anderson_m <= 100, S->comm, PETSC_ERR_ARG_OUTOFRANGE, "-%sanderson_m must be in [1, 100]", S->prefix.c_str());
@@ -565,7 +563,7 @@ PetscErrorCode view(NcpSolver S, PetscViewer v)
   PetscFunctionBeginUser;
   PetscCall(get_npc(S, &npc));
   PetscCall(PetscViewerASCIIPrintf(v, "  anderson: m %" PetscInt_FMT ", %" PetscInt_FMT " plain sweeps first, stagnation window %" PetscInt_FMT " sweeps, race %" PetscInt_FMT " sweeps of each; inner solver:\n", S->opt.anderson_m,
-                                   plain_start_sweeps(S->opt, S->opt.anderson_m), stagnation_window(S->opt, S->opt.anderson_m), race_length(S->opt, S->opt.anderson_m)));
+                                   S->opt.anderson_plain_start, stagnation_window(S->opt, S->opt.anderson_m), race_length(S->opt, S->opt.anderson_m)));
   PetscCall(PetscViewerASCIIPushTab(v));
   PetscCall(NcpSolverView(npc, v));
   PetscCall(PetscViewerASCIIPopTab(v));
