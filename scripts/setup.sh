@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PKGS="petsc-dev libmetis-dev libhdf5-openmpi-dev libeigen3-dev libopenmpi-dev openmpi-bin
-libgtest-dev pkg-config python3-matplotlib python3-numpy python3-scipy python3-h5py hdf5-tools cmake g++ make"
+libgtest-dev pkg-config python3-matplotlib python3-numpy python3-scipy python3-h5py hdf5-tools bc cmake g++ make"
 missing=""
 for p in $PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
