@@ -379,12 +379,38 @@ def write_table(points, fits):
     put_in_results("rheology-table", txt)
 
 
+def plot_extension(a_, extension, key):
+    """The points with another wall friction (diamonds, the set's colour; filled when steady
+    and converged, open when steady, faint when not)."""
+    col = {1: "C0", 2: "C1", 4: "C2"}
+    labelled = set()
+    for p in extension:
+        face = col[p["set"]] if p["converged"] else ("white" if p["steady"] else "none")
+        a_.errorbar(max(p["I_prof"], 1e-5), p[key], xerr=p["I_prof_err"], yerr=p[key + "_err"], fmt="D", color=col[p["set"]],
+                    mfc=face, ms=6, capsize=2, alpha=1.0 if p["steady"] else 0.5)
+        lab = "set %d, %s" % (p["set"], p["start"].split(", ", 1)[1])
+        if lab not in labelled:
+            a_.plot([], [], "D", color=col[p["set"]], label=lab)
+            labelled.add(lab)
+
+
 # ------------------------------------------------------------------ sensitivity
 # (quantity key in analyse(), label, decimals)
 SENS_Q = [("mu_stress", "mu_eff 5.6", 4), ("mu_stress_tavg", "mu_eff 5.6, ratio of time averages", 4),
           ("mu_wall", "mu_eff 5.7", 4), ("nu_bulk", "nu (bulk)", 4),
           ("I_prof", "I_bulk (profile)", 4), ("Z", "Z", 3)]
 SENS_SETTING = {"dt": "time step", "tol": "solver tolerance", "seed": "seed (packing)", "wallmass": "wall mass"}
+
+
+def variant_items(tag):
+    """'dt0.01_muwall1' -> {"dt": "0.01", "muwall": "1"}"""
+    out = {}
+    for item in (tag.split("_") if tag else []):
+        for k in ("wallmass", "muwall", "seed", "tol", "dt"):
+            if item.startswith(k):
+                out[k] = item[len(k):]
+                break
+    return out
 
 
 def _setting(tag):
@@ -511,6 +537,7 @@ def main():
                 build_data(s, vdir)
     points, profs, series = [], {}, {}
     variants = []        # the sensitivity study's points (data/setS_V<V>_<TAG>.csv)
+    extension = []       # the points with another wall friction (data/setS_V<V>_muwallX.csv)
     for base in sorted(glob.glob(os.path.join(DATA, "set*_V*.csv"))):
         b = os.path.basename(base)[:-4]
         s, full = int(b.split("_")[0][3:]), b.split("_", 1)[1]
@@ -521,6 +548,12 @@ def main():
                 continue
             p, _ = analyse(s, name, a, ch)
             p["variant"] = tag
+            if "muwall" in variant_items(tag):
+                # the extension to I > 0.25 (rheo.py: muwall): a point of the study with
+                # another wall friction, not a sensitivity setting
+                p["start"] = "ramp, mu_W = %s" % variant_items(tag)["muwall"]
+                extension.append(p)
+                continue
             variants.append(p)
             continue
         if a.ndim == 0 or len(np.atleast_1d(a)) < 20:
@@ -586,6 +619,8 @@ def main():
                     a_.plot(x, F["mu0"] + F["A"] * x ** F["B"], ls, color=col[s], lw=1,
                             label=r"%s fit $\mu_0$=%.3f$\pm$%.3f A=%.2f$\pm$%.2f B=%.2f$\pm$%.2f" %
                             (kind, F["mu0"], F["mu0_err"], F["A"], F["A_err"], F["B"], F["B_err"]))
+    for key, a_ in (("mu_stress", ax[0]), ("mu_wall", ax[1])):
+        plot_extension(a_, extension, key)
     for a_, t in zip(ax, [r"$\mu_{eff}$ Eq. 5.6 (bulk stress, $h<y<L_y-h$)", r"$\mu_{eff}$ Eq. 5.7 (wall forces)"]):
         a_.set_xscale("log")
         a_.set_xlabel(r"$I = \dot\gamma\sqrt{m/P}$, $\dot\gamma$ of the time-averaged bulk profile")
@@ -613,6 +648,8 @@ def main():
                     x = np.linspace(0, max(p["I_prof"] for p in points if p["set"] == s), 50)
                     a_.plot(x, F["nu0"] - F["b"] * x, ls, color=col[s], lw=1,
                             label=r"%s fit $\nu_0$=%.4f$\pm$%.4f b=%.3f$\pm$%.3f" % (kind, F["nu0"], F["nu0_err"], F["b"], F["b_err"]))
+    for key, a_ in (("nu_bulk", ax[0]), ("nu", ax[1])):
+        plot_extension(a_, extension, key)
     ax[0].set_title(r"$\nu$ in the bulk $h<y<L_y-h$ (chunk means after $t_{ss}$)", fontsize=10)
     ax[1].set_title(r"$\nu$ of the whole cell", fontsize=10)
     for a_ in ax:
@@ -675,7 +712,7 @@ def main():
         fig.tight_layout()
         fig.savefig(os.path.join(HERE, "series_set%d.png" % s), dpi=80)
         plt.close(fig)
-    write_table(points, fits)
+    write_table(points + extension, fits)
     sensitivity(points, variants)
     for p in points:
         print("set %d %-7s %-6s t %6.0f steady %-5s t_ss %6.0f (issue15 %6.0f) I %.3g+-%.2g Iprof %.3g+-%.2g Ibd %.3g mu %.4f+-%.4f / %.4f+-%.4f nu %.4f+-%.4f Z %.3f conv %s %s" % (

@@ -20,6 +20,10 @@ e.g. V1_dt0.01, V1_tol1e-4, V1_seed2, V1_wallmass4x):
   wallmass=4x    -cd_wall_mass: 4 times the preparation's wall mass (both walls are free in
                  y, each of one layer of disks, 0.6388 rho Lx / 0.9); a plain number is the
                  mass itself
+  muwall=1       -cd_mu_wall: the particle-wall friction mu_W (thesis 5.1: 0.5). Not a
+                 sensitivity setting but the study's extension to bulk I > 0.25: a steady
+                 shear stress ratio is the same at every height, so with mu_W = 0.5 the bulk's
+                 mu_eff cannot exceed 0.5 and its I stays below I(mu = 0.5) ~ 0.25
 
 Layout: work/setS/prep.h5 (the prepared packing), work/setS/V<V>/cNNN.{h5,json,log,csv.gz}
 (one chunk each: the HDF5 holds the first and last snapshot, the last is the next chunk's
@@ -72,7 +76,7 @@ COLS = ["time", "mu_eff_stress", "mu_eff_wall", "solid_fraction", "wall_top_y", 
         "inertial_number_boundary", "wall_ft", "wall_fn", "sweeps"]
 
 
-VARIANT_KEYS = ("wallmass", "seed", "tol", "dt")     # longest first (tag parsing)
+VARIANT_KEYS = ("wallmass", "muwall", "seed", "tol", "dt")     # longest first (tag parsing)
 
 
 def parse_variant(tokens):
@@ -86,6 +90,9 @@ def parse_variant(tokens):
             float(val[:-1] if val.endswith("x") else val)
         elif k == "seed":
             int(val)
+        elif k == "muwall":
+            if not 0 <= float(val):
+                raise ValueError("plan: muwall=%s is negative" % val)
         else:
             float(val)
         var[k] = val
@@ -257,6 +264,8 @@ def chunk_args(s, v, k, tag=""):
         args += ["-cd_seed", var["seed"]]
     if "wallmass" in var:
         args += ["-cd_wall_mass", repr(wall_mass(s, tag))]
+    if "muwall" in var:
+        args += ["-cd_mu_wall", var["muwall"]]
     if k == 0 and not lin:
         args += ["-cd_velocity_ramp", repr(ramp_time(v))]
     return args
