@@ -71,7 +71,7 @@ struct Anderson {
   PetscInt m = 0, n = 0;
   std::vector<std::vector<double>> dF, dG;  // ring of m columns
   std::vector<double> gram;                 // m x m over the ring slots
-  std::vector<double> f_prev, g_prev;
+  std::vector<double> f_prev, g_prev, f_cur;
   PetscInt count = 0;                       // columns stored (<= m)
   PetscInt next = 0;                        // slot of the next column
   bool have_prev = false;
@@ -82,7 +82,7 @@ struct Anderson {
     dF.assign(m, std::vector<double>(n));
     dG.assign(m, std::vector<double>(n));
     gram.assign(m * m, 0.0);
-    f_prev.assign(n, 0.0); g_prev.assign(n, 0.0);
+    f_prev.assign(n, 0.0); g_prev.assign(n, 0.0); f_cur.assign(n, 0.0);
     reset();
   }
   void reset() { count = 0; next = 0; have_prev = false; }
@@ -93,7 +93,7 @@ struct Anderson {
   {
     PetscFunctionBeginUser;
     *accelerated = false;
-    std::vector<double> f(n);
+    std::vector<double> &f = f_cur;
     for (PetscInt i = 0; i < n; ++i) f[i] = g[i] - x[i];
     if (have_prev) {
       const PetscInt sl = next;
@@ -103,15 +103,27 @@ struct Anderson {
       }
       next = (next + 1) % m;
       count = std::min(count + 1, m);
-      // new Gram row (slot sl against the stored slots) and dF^T f, one reduction
+      // new Gram row (slot sl against the stored slots) and dF^T f, one reduction. One pass
+      // over the unknowns with the 2 count sums side by side: independent chains (each
+      // summed in the order of i, with fused multiply-adds), where one column at a time
+      // waited on the latency of each addition (session 10: an accelerated sweep 1.5-2.2x
+      // cheaper on the 2D packings; the sums round differently from before, in which the
+      // compiler had rounded every product separately, so the iterates differ from the
+      // earlier builds' in the last bits)
       std::vector<double> loc(2 * m, 0.0), glob(2 * m, 0.0);
-      for (PetscInt j = 0; j < count; ++j) {  // slots in use: 0 .. count-1
-        double a = 0, b = 0;
+      {
+        const double *cols[100];
+        for (PetscInt j = 0; j < count; ++j) cols[j] = dF[j].data();  // slots in use: 0 .. count-1
+        const double *ds = dF[sl].data();
+        double *a = loc.data(), *b = loc.data() + m;
         for (PetscInt i = 0; i < n; ++i) {
-          a += dF[sl][i] * dF[j][i];
-          b += dF[j][i] * f[i];
+          const double di = ds[i], fi = f[i];
+          for (PetscInt j = 0; j < count; ++j) {
+            const double dj = cols[j][i];
+            a[j] += di * dj;
+            b[j] += dj * fi;
+          }
         }
-        loc[j] = a; loc[m + j] = b;
       }
       PetscCallMPI(MPI_Allreduce(loc.data(), glob.data(), (int)(2 * m), MPI_DOUBLE, MPI_SUM, comm));
       for (PetscInt j = 0; j < count; ++j) gram[sl * m + j] = gram[j * m + sl] = glob[j];
@@ -160,10 +172,12 @@ struct Anderson {
       std::copy(f.begin(), f.end(), f_prev.begin());
       std::copy(g, g + n, g_prev.begin());
       if (ok) {
-        for (PetscInt i = 0; i < n; ++i) {
-          double v = g[i];
-          for (PetscInt j = 0; j < k; ++j) v -= gam[j] * dG[j][i];
-          x[i] = v;
+        // x = g - dG gamma, column by column (per unknown the same operations in the same
+        // order as a sum over j; vector code without a chain)
+        std::copy(g, g + n, x);
+        for (PetscInt j = 0; j < k; ++j) {
+          const double gj = gam[j], *c = dG[j].data();
+          for (PetscInt i = 0; i < n; ++i) x[i] -= gj * c[i];
         }
         *accelerated = true;
         PetscFunctionReturn(0);
