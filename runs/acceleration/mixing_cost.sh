@@ -17,7 +17,12 @@ WORK=${WORK:-/tmp/nscd_acc}
 REPS=${REPS:-3}
 OUT=${OUT:-mixing_cost.csv}
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-if [ -n "${PAUSE:-}" ]; then pkill -STOP -f "$PAUSE" || true; trap 'pkill -CONT -f "$PAUSE" || true' EXIT; fi
+# (every second: a driver may start new processes of that path meanwhile)
+if [ -n "${PAUSE:-}" ]; then
+  ( while :; do pkill -STOP -f "$PAUSE" || true; sleep 1; done ) &
+  PAUSER=$!
+  trap 'kill $PAUSER 2>/dev/null; pkill -CONT -f "$PAUSE" || true' EXIT
+fi
 echo "file,ranks,config,sweeps,status,error,time,time_sweeps" > "$OUT"
 for f in "$ROOT"/tests/data/fclib/*.hdf5 "$WORK"/*.hdf5; do for np in 1 2; do
   for rep in $(seq "$REPS"); do for c in "plain|$AFTER|nlgs" "before|$BEFORE|anderson" "after|$AFTER|anderson"; do
