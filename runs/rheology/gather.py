@@ -388,7 +388,7 @@ def plot_extension(a_, extension, key):
         face = col[p["set"]] if p["converged"] else ("white" if p["steady"] else "none")
         a_.errorbar(max(p["I_prof"], 1e-5), p[key], xerr=p["I_prof_err"], yerr=p[key + "_err"], fmt="D", color=col[p["set"]],
                     mfc=face, ms=6, capsize=2, alpha=1.0 if p["steady"] else 0.5)
-        lab = "set %d, %s" % (p["set"], p["start"].split(", ", 1)[1])
+        lab = "set %d, %s" % (p["set"], p["start"].split(" ", 1)[1])
         if lab not in labelled:
             a_.plot([], [], "D", color=col[p["set"]], label=lab)
             labelled.add(lab)
@@ -551,7 +551,7 @@ def main():
             if "muwall" in variant_items(tag):
                 # the extension to I > 0.25 (rheo.py: muwall): a point of the study with
                 # another wall friction, not a sensitivity setting
-                p["start"] = "ramp, mu_W = %s" % variant_items(tag)["muwall"]
+                p["start"] = "ramp mu_W=%s" % variant_items(tag)["muwall"]   # (no comma: a CSV field)
                 extension.append(p)
                 continue
             variants.append(p)
@@ -567,7 +567,7 @@ def main():
     keys = list(points[0].keys()) + ["git_rev_gather"]
     with open(os.path.join(HERE, "points.csv"), "w") as f:
         f.write(",".join(keys) + "\n")
-        for p in points:
+        for p in points + sorted(extension, key=lambda p: (p["set"], p["V"])):   # (the extension: start "ramp mu_W=X")
             p["git_rev_gather"] = rev
             f.write(",".join(("%.6g" % p[k]) if isinstance(p[k], float) else str(p[k]) for k in keys) + "\n")
     # fits per set: over the steady points ("steady", when there are 4), and "provisional"
