@@ -12,6 +12,7 @@ import subprocess
 import numpy as np
 
 import timeseries as ts
+from rheo import variant_of   # the plan tag's settings, {"dt": "0.01", ...}
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 WORK = os.path.join(HERE, "work")
@@ -402,17 +403,6 @@ SENS_Q = [("mu_stress", "mu_eff 5.6", 4), ("mu_stress_tavg", "mu_eff 5.6, ratio 
 SENS_SETTING = {"dt": "time step", "tol": "solver tolerance", "seed": "seed (packing)", "wallmass": "wall mass"}
 
 
-def variant_items(tag):
-    """'dt0.01_muwall1' -> {"dt": "0.01", "muwall": "1"}"""
-    out = {}
-    for item in (tag.split("_") if tag else []):
-        for k in ("wallmass", "muwall", "seed", "tol", "dt"):
-            if item.startswith(k):
-                out[k] = item[len(k):]
-                break
-    return out
-
-
 def _setting(tag):
     keys = [k for k in ("wallmass", "seed", "tol", "dt") if any(i.startswith(k) for i in tag.split("_"))]
     return "+".join(sorted(keys))
@@ -548,10 +538,10 @@ def main():
                 continue
             p, _ = analyse(s, name, a, ch)
             p["variant"] = tag
-            if "muwall" in variant_items(tag):
+            if "muwall" in variant_of(tag):
                 # the extension to I > 0.25 (rheo.py: muwall): a point of the study with
                 # another wall friction, not a sensitivity setting
-                p["start"] = "ramp mu_W=%s" % variant_items(tag)["muwall"]   # (no comma: a CSV field)
+                p["start"] = "ramp mu_W=%s" % variant_of(tag)["muwall"]   # (no comma: a CSV field)
                 extension.append(p)
                 continue
             variants.append(p)

@@ -72,6 +72,8 @@ struct Anderson {
   std::vector<std::vector<double>> dF, dG;  // ring of m columns
   std::vector<double> gram;                 // m x m over the ring slots
   std::vector<double> f_prev, g_prev, f_cur;
+  std::vector<const double *> cols;         // dF's columns (fixed after setup)
+  std::vector<double> loc, glob;            // the step's 2 m sums, local and reduced
   PetscInt count = 0;                       // columns stored (<= m)
   PetscInt next = 0;                        // slot of the next column
   bool have_prev = false;
@@ -83,6 +85,9 @@ struct Anderson {
     dG.assign(m, std::vector<double>(n));
     gram.assign(m * m, 0.0);
     f_prev.assign(n, 0.0); g_prev.assign(n, 0.0); f_cur.assign(n, 0.0);
+    cols.resize(m);
+    for (PetscInt j = 0; j < m; ++j) cols[j] = dF[j].data();
+    loc.assign(2 * m, 0.0); glob.assign(2 * m, 0.0);
     reset();
   }
   void reset() { count = 0; next = 0; have_prev = false; }
@@ -110,11 +115,9 @@ struct Anderson {
       // cheaper on the 2D packings; the sums round differently from before, in which the
       // compiler had rounded every product separately, so the iterates differ from the
       // earlier builds' in the last bits)
-      std::vector<double> loc(2 * m, 0.0), glob(2 * m, 0.0);
+      std::fill(loc.begin(), loc.end(), 0.0);
       {
-        const double *cols[100];
-        for (PetscInt j = 0; j < count; ++j) cols[j] = dF[j].data();  // slots in use: 0 .. count-1
-        const double *ds = dF[sl].data();
+        const double *ds = dF[sl].data();  // slots in use: 0 .. count-1
         double *a = loc.data(), *b = loc.data() + m;
         for (PetscInt i = 0; i < n; ++i) {
           const double di = ds[i], fi = f[i];
